@@ -17,9 +17,9 @@ _EXPORTS = {
     "greenhall_edf": ".edf",
     "chi2_bounds": ".edf",
     "DEFAULT_TAUS": ".estimators",
-    "STOP_RATIO": ".estimators",
-    "averaging_factors": ".estimators",
-    "m_limit": ".estimators",
+    "STOP_RATIO": ".grid",
+    "averaging_factors": ".grid",
+    "m_limit": ".grid",
     "phase": ".estimators",
     "allan_variances": ".estimators",
     "allan_curves": ".estimators",
@@ -27,6 +27,7 @@ _EXPORTS = {
     "identify_noise": ".noise_id",
     "noise_alphas": ".noise_id",
     "b1_theory": ".noise_id",
+    "prepare_kernels": "._warm",
 }
 
 __all__ = list(_EXPORTS)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ._kernels import _d2, _modified_run, _window_sum
-from ._lanes import _lanes_steps
+from ._kernels import _d2, _modified_run
+from ._lanes import lane_sums
 
 __all__ = [
     "phase_carry",
@@ -55,39 +55,16 @@ def interleave_at(w, lc, xt):
             xt[8 * t + c] = w[i] if i < n else 0.0
 
 
-@njit(cache=True, nogil=True)
 def chunk_lanes(w, xt, lc, ms, jl):
     """Modified and overlapping sums over the terms j in [0, jl) of the window ``w``.
 
-    As :func:`imu_model.allan._lanes.modified_sums_lanes`, with the lane length
-    ``lc`` and the term count ``jl`` given (7 lc < jl <= 8 lc, 6 m <= lc) instead
-    of derived from the window's length: every chunk of a long record is cut
-    into the same kind of lanes.  ``xt = interleave_at(w, lc, ...)`` with at
+    :func:`imu_model.allan._lanes.lane_sums` (the in-memory lanes), with the lane
+    length ``lc`` and the term count ``jl`` given (7 lc < jl <= 8 lc, 6 m <= lc)
+    instead of derived from the window's length: every chunk of a long record is
+    cut into the same kind of lanes.  ``xt = interleave_at(w, lc, ...)`` with at
     least lc + 3 max(ms) rows.
     """
-    mod = np.zeros(ms.shape[0])
-    ovl = np.zeros(ms.shape[0])
-    state = np.zeros(24)
-    for k in range(ms.shape[0]):
-        m = ms[k]
-        last = jl - 7 * lc
-        for c in range(8):
-            state[c] = 0.0
-            state[8 + c] = 0.0
-            state[16 + c] = _window_sum(w, c * lc, m)
-        _lanes_steps(xt, m, 0, last, state)
-        tail_m = state[7]
-        tail_o = state[15]
-        _lanes_steps(xt, m, last, lc, state)
-        state[7] = tail_m
-        state[15] = tail_o
-        mod[k] = ((state[0] + state[1]) + (state[2] + state[3])) + (
-            (state[4] + state[5]) + (state[6] + state[7])
-        )
-        ovl[k] = ((state[8] + state[9]) + (state[10] + state[11])) + (
-            (state[12] + state[13]) + (state[14] + state[15])
-        )
-    return mod, ovl
+    return lane_sums(w, xt, lc, ms, np.full(ms.shape[0], jl, dtype=np.int64))
 
 
 @njit(cache=True, nogil=True)

@@ -219,73 +219,130 @@ def standard_sums(x, ms):
     return out
 
 
+#: Points of ``c`` that every averaging factor of :func:`block_lag1_moments` reads before the
+#: next part (512 KB): the strided reads of all m then come from the core's cache, and the
+#: record streams from memory once instead of once per m.
+MOMENT_PART = 65536
+
+#: Values :func:`block_lag1_moments` gives per averaging factor.
+MOMENTS = 18
+
+
 @njit(cache=True, nogil=True)
-def block_lag1_moments(c, m):
+def block_lag1_moments(c, ms):
     """The sums the lag-1 noise identification needs, for block sums of m samples, in one pass.
 
-    ``c`` is a cumulative sum (any c_0) and the block sums are
+    ``c`` is a cumulative sum (any c_0) and, for each m = ms[i], the block sums are
     ``b_k = c_{(k+1)m} - c_{km}``, k < n = (len(c) - 1) // m (n >= 4), with their
     first and second differences ``z_k = b_{k+1} - b_k`` and ``w_k = z_{k+1} - z_k``.
-    Returns, as one array: n, c_{nm}, sum_{j=1}^{n-1} c_{jm}, then for b, z and w
-    each ``sum v_k^2`` and ``sum v_k v_{k+1}``, then b_0, b_1, b_{n-2}, b_{n-1},
-    z_0, z_1, z_{n-3}, z_{n-2}, and c_0.  The differences are the doubles numpy's subtract gives;
-    the sums run in sequence (no temporaries, no strided copies).
+    Returns MOMENTS values per m, ``out[MOMENTS i : MOMENTS (i + 1)]``: n, c_{nm},
+    sum_{j=1}^{n-1} c_{jm}, then for b, z and w each ``sum v_k^2`` and
+    ``sum v_k v_{k+1}``, then b_0, b_1, b_{n-2}, b_{n-1}, z_0, z_1, z_{n-3}, z_{n-2},
+    and c_0.  The differences are the doubles numpy's subtract gives; the sums run
+    in sequence (no temporaries, no strided copies).
+
+    Every m walks ``c`` one part (:data:`MOMENT_PART` points) at a time, carrying
+    its sums from part to part: the same operations in the same order as one m
+    at a time, so the same doubles.
     """
-    n = (c.shape[0] - 1) // m
-    b0 = c[m] - c[0]
-    b1 = c[2 * m] - c[m]
-    b2 = c[3 * m] - c[2 * m]
-    z0 = b1 - b0
-    z1 = b2 - b1
-    w0 = z1 - z0
-    inner = c[m] + c[2 * m]
-    bb = b0 * b0 + b1 * b1 + b2 * b2
-    blag = b0 * b1 + b1 * b2
-    zz = z0 * z0 + z1 * z1
-    zlag = z0 * z1
-    ww = w0 * w0
-    wlag = 0.0
-    bp = b2
-    zp = z1
-    wp = w0
-    e0 = c[3 * m]
-    bq = b1  # b_{k-2}, z_{k-2}: the second-to-last values at the end
-    zq = z0
-    for k in range(3, n):
-        e1 = c[(k + 1) * m]
-        inner += e0
-        b = e1 - e0
-        e0 = e1
-        z = b - bp
-        w = z - zp
-        bb += b * b
-        blag += bp * b
-        zz += z * z
-        zlag += zp * z
-        ww += w * w
-        wlag += wp * w
-        bq = bp
-        zq = zp
-        bp = b
-        zp = z
-        wp = w
-    out = np.empty(18)
-    out[0] = n
-    out[1] = c[n * m]
-    out[2] = inner
-    out[3] = bb
-    out[4] = blag
-    out[5] = zz
-    out[6] = zlag
-    out[7] = ww
-    out[8] = wlag
-    out[9] = b0
-    out[10] = b1
-    out[11] = bq
-    out[12] = bp
-    out[13] = z0
-    out[14] = z1
-    out[15] = zq
-    out[16] = zp
-    out[17] = c[0]
+    k_n = ms.shape[0]
+    out = np.empty(MOMENTS * k_n)
+    # per m the loop state: inner, bb, blag, zz, zlag, ww, wlag, bp, zp, wp, e0, bq, zq
+    st = np.empty(13 * k_n)
+    for i in range(k_n):
+        m = ms[i]
+        b0 = c[m] - c[0]
+        b1 = c[2 * m] - c[m]
+        b2 = c[3 * m] - c[2 * m]
+        z0 = b1 - b0
+        z1 = b2 - b1
+        w0 = z1 - z0
+        q = 13 * i
+        st[q] = c[m] + c[2 * m]
+        st[q + 1] = b0 * b0 + b1 * b1 + b2 * b2
+        st[q + 2] = b0 * b1 + b1 * b2
+        st[q + 3] = z0 * z0 + z1 * z1
+        st[q + 4] = z0 * z1
+        st[q + 5] = w0 * w0
+        st[q + 6] = 0.0
+        st[q + 7] = b2
+        st[q + 8] = z1
+        st[q + 9] = w0
+        st[q + 10] = c[3 * m]
+        st[q + 11] = b1  # b_{k-2}, z_{k-2}: the second-to-last values at the end
+        st[q + 12] = z0
+        o = MOMENTS * i
+        out[o + 9] = b0
+        out[o + 10] = b1
+        out[o + 13] = z0
+        out[o + 14] = z1
+    size = c.shape[0]
+    for lo in range(0, size, MOMENT_PART):
+        hi = min(lo + MOMENT_PART, size)
+        for i in range(k_n):
+            m = ms[i]
+            # the edges c_{(k+1) m}, k = 3 ... n - 1, that lie in [lo, hi)
+            first = max(4 * m, -(-lo // m) * m)
+            stop = min(((size - 1) // m) * m + 1, hi)
+            if first >= stop:
+                continue
+            q = 13 * i
+            inner = st[q]
+            bb = st[q + 1]
+            blag = st[q + 2]
+            zz = st[q + 3]
+            zlag = st[q + 4]
+            ww = st[q + 5]
+            wlag = st[q + 6]
+            bp = st[q + 7]
+            zp = st[q + 8]
+            wp = st[q + 9]
+            e0 = st[q + 10]
+            bq = st[q + 11]
+            zq = st[q + 12]
+            for j in range(first, stop, m):
+                e1 = c[j]
+                inner += e0
+                b = e1 - e0
+                e0 = e1
+                z = b - bp
+                w = z - zp
+                bb += b * b
+                blag += bp * b
+                zz += z * z
+                zlag += zp * z
+                ww += w * w
+                wlag += wp * w
+                bq = bp
+                zq = zp
+                bp = b
+                zp = z
+                wp = w
+            st[q] = inner
+            st[q + 1] = bb
+            st[q + 2] = blag
+            st[q + 3] = zz
+            st[q + 4] = zlag
+            st[q + 5] = ww
+            st[q + 6] = wlag
+            st[q + 7] = bp
+            st[q + 8] = zp
+            st[q + 9] = wp
+            st[q + 10] = e0
+            st[q + 11] = bq
+            st[q + 12] = zq
+    for i in range(k_n):
+        m = ms[i]
+        n = (size - 1) // m
+        q = 13 * i
+        o = MOMENTS * i
+        out[o] = n
+        out[o + 1] = c[n * m]
+        for v in range(7):  # inner and the six sums
+            out[o + 2 + v] = st[q + v]
+        out[o + 11] = st[q + 11]
+        out[o + 12] = st[q + 7]
+        out[o + 15] = st[q + 12]
+        out[o + 16] = st[q + 8]
+        out[o + 17] = c[0]
     return out

@@ -40,6 +40,7 @@ __all__ = [
     "lanes_usable",
     "interleave",
     "modified_sums_lanes",
+    "lane_sums",
     "overlapping_sums_lanes",
 ]
 
@@ -239,44 +240,80 @@ def _interleave_into(x, xt):
             xt[LANES * t + c] = x[i] if i < n else 0.0
 
 
+#: Rows of the lane copy (8 doubles each, 512 KB) that every averaging factor of one call
+#: steps through before the next block: the steps of small m then read the block from the
+#: core's cache instead of streaming the whole copy from memory once per m.
+BLOCK_ROWS = 8192
+
+
+@njit(cache=True, nogil=True)
+def lane_sums(w, xt, lc, ms, jl):
+    """Modified and overlapping sums over the terms j in [0, jl[k]) of ``w``, for every ms[k].
+
+    ``xt`` = the lane copy of ``w`` with lanes starting every ``lc`` (at least
+    lc + 3 max(ms) rows), 7 lc < jl[k] <= 8 lc and 6 ms[k] <= lc.  Lane c covers
+    j in [c lc, (c+1) lc) (the last lane: up to jl[k]), starting from the exact
+    window sum s_{c lc}.  Every lane's last step also forms s for the next j,
+    which nothing uses (for the last lane it reads the zero padding).
+
+    The steps run block by block (:data:`BLOCK_ROWS`), every m through one block
+    before the next: each lane still takes its steps in order on its own state,
+    so the sums are the doubles of one m at a time.
+    """
+    k_n = ms.shape[0]
+    mod = np.zeros(k_n)
+    ovl = np.zeros(k_n)
+    # one row of 24 (sum s^2, sum d2^2, s per lane) and the last lane's two sums per m;
+    # flat arrays and slices only: a 2-D array would pull numba's shape-error machinery
+    # into the compilation (seconds on a first run)
+    state = np.zeros(24 * k_n)
+    tails = np.zeros(2 * k_n)
+    for k in range(k_n):
+        for c in range(8):
+            state[24 * k + 16 + c] = _window_sum(w, c * lc, ms[k])
+    for b0 in range(0, lc, BLOCK_ROWS):
+        b1 = min(b0 + BLOCK_ROWS, lc)
+        for k in range(k_n):
+            m = ms[k]
+            st = state[24 * k : 24 * k + 24]
+            last = jl[k] - 7 * lc  # steps of the last lane (1 ... lc)
+            if b0 <= last <= b1:
+                # the last lane's sums end here: keep them, the later steps only pad (at a
+                # block edge both blocks keep them, with no step between: the same values)
+                _lanes_steps(xt, m, b0, last, st)
+                tails[2 * k] = st[7]
+                tails[2 * k + 1] = st[15]
+                _lanes_steps(xt, m, last, b1, st)
+            else:
+                _lanes_steps(xt, m, b0, b1, st)
+    for k in range(k_n):
+        st = state[24 * k : 24 * k + 24]
+        st[7] = tails[2 * k]
+        st[15] = tails[2 * k + 1]
+        mod[k] = ((st[0] + st[1]) + (st[2] + st[3])) + ((st[4] + st[5]) + (st[6] + st[7]))
+        ovl[k] = ((st[8] + st[9]) + (st[10] + st[11])) + ((st[12] + st[13]) + (st[14] + st[15]))
+    return mod, ovl
+
+
 @njit(cache=True, nogil=True)
 def modified_sums_lanes(x, xt, ms):
     """Modified and overlapping sums, as :func:`modified_sums`, for m with lanes_usable.
 
-    ``xt`` = interleave(x, rows) with rows >= L + 3 max(ms).  Lane c covers
-    j in [c L, (c+1) L) (the last lane: up to N - 3m), starting from the exact
-    window sum s_{cL}.  Every lane's last step also forms s for the next j,
-    which nothing uses (for the last lane it reads the zero padding).
+    ``xt`` = interleave(x, rows) with rows >= L + 3 max(ms); the lanes of
+    :func:`lane_sums` over the modified terms, then the overlapping terms past them.
     """
     n = x.shape[0]
     lc = -(-n // 8)
-    mod = np.zeros(ms.shape[0])
-    ovl = np.zeros(ms.shape[0])
-    state = np.zeros(24)
+    jl = np.empty(ms.shape[0], dtype=np.int64)
+    for k in range(ms.shape[0]):
+        jl[k] = n - 3 * ms[k] + 1
+    mod, ovl = lane_sums(x, xt, lc, ms, jl)
     for k in range(ms.shape[0]):
         m = ms[k]
-        n_terms = n - 3 * m + 1
-        last = n_terms - 7 * lc  # steps of the last lane (>= 1 for lanes_usable m)
-        for c in range(8):
-            state[c] = 0.0
-            state[8 + c] = 0.0
-            state[16 + c] = _window_sum(x, c * lc, m)
-        _lanes_steps(xt, m, 0, last, state)
-        tail_m = state[7]
-        tail_o = state[15]
-        _lanes_steps(xt, m, last, lc, state)
-        state[7] = tail_m
-        state[15] = tail_o
-        tm = ((state[0] + state[1]) + (state[2] + state[3])) + (
-            (state[4] + state[5]) + (state[6] + state[7])
-        )
-        to = ((state[8] + state[9]) + (state[10] + state[11])) + (
-            (state[12] + state[13]) + (state[14] + state[15])
-        )
         # the overlapping sum runs m - 1 terms further than the modified one
-        for i in range(n_terms, n - 2 * m):
+        to = ovl[k]
+        for i in range(n - 3 * m + 1, n - 2 * m):
             d = _d2(x, i, m)
             to += d * d
-        mod[k] = tm
         ovl[k] = to
     return mod, ovl

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InputError, InsufficientDataError
-from ._kernels import block_lag1_moments, phase_into
+from ._kernels import MOMENTS, block_lag1_moments, phase_into
 
 __all__ = [
     "NoiseId",
@@ -219,7 +219,7 @@ def _lag1_rho_compiled(c: np.ndarray, m: int, dmax: int) -> tuple[float, int] | 
     integer alpha only at a rounding tie).  None where the line or a mean carries all
     but 1e-8 of a sum of squares: then the residual must be formed explicitly.
     """
-    return _rho_from_moments(block_lag1_moments(c, m), dmax)
+    return _rho_from_moments(block_lag1_moments(c, np.array([m], dtype=np.int64)), dmax)
 
 
 def _rho_from_moments(moments_array: np.ndarray, dmax: int, *, guard: bool = True):
@@ -512,11 +512,20 @@ def _from_cumsum(c: np.ndarray, ms: np.ndarray, dmax: int, min_points: int, fall
     rhos = np.full(k, np.nan)
     ds = np.full(k, -1, dtype=np.int64)
     method = ["lag1"] * k
-    cache: dict[int, tuple[float, int]] = {}
+    m_carry = n_samples // min_points
+    cache: dict[int, tuple[float, int] | None] = {}
+    if dmax <= 2:
+        # the moments of every m the lag-1 method serves, in one compiled pass over c
+        wanted = ms[n_pts >= min_points].tolist() + ([m_carry] if m_carry >= 1 else [])
+        wanted = np.unique(np.array(wanted, dtype=np.int64))
+        if wanted.size:
+            moments = block_lag1_moments(c, wanted).reshape(wanted.size, MOMENTS)
+            for m, row in zip(wanted.tolist(), moments, strict=True):
+                cache[m] = _rho_from_moments(row, dmax)
 
     def lag1(m: int) -> tuple[float, int]:
-        if m not in cache:
-            fast = _lag1_rho_compiled(c, m, dmax) if dmax <= 2 else None
+        if cache.get(m) is None:
+            fast = _lag1_rho_compiled(c, m, dmax) if dmax <= 2 and m not in cache else None
             if fast is None:
                 w = work()
                 fast = _lag1_rho(*_block_sums(c, m, w[0]), dmax, (w[1], w[0]))
@@ -528,7 +537,6 @@ def _from_cumsum(c: np.ndarray, ms: np.ndarray, dmax: int, min_points: int, fall
             rho, d = lag1(m)
             alpha[i], est[i], rhos[i], ds[i] = from_rho(rho, d), -2.0 * (rho + d), rho, d
 
-    m_carry = n_samples // min_points
     alpha_carry = from_rho(*lag1(m_carry)) if m_carry >= 1 else 0
     for i in np.flatnonzero(n_pts < min_points):
         m = int(ms[i])

@@ -359,7 +359,7 @@ def check_analysis_options(taus: str | None = None, methods: str | None = None) 
     The grid is expanded for a nominal million samples (its syntax does not depend
     on the length; the length check comes with the log).
     """
-    from ..allan.estimators import averaging_factors
+    from ..allan.grid import averaging_factors
     from ..names import ESTIMATORS
 
     if methods is not None:

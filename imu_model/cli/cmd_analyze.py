@@ -211,9 +211,6 @@ def print_table(curves: AllanCurves, *, full: bool, file=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io.documents import write_analysis, write_analysis_csv
-    from ..report.plots import plot_allan
-
     ci = parse_ci(args.ci)
     check_analysis_options(args.taus, args.method)
     out = output_path(args.output, what="output") if args.output else None
@@ -223,6 +220,10 @@ def run(args: argparse.Namespace) -> int:
         {"-o": out, "--csv": csv, "--plot": plot},
         {**input_files(args.log, "the log"), "the --log-format file": args.log_format},
     )
+    from ..allan import prepare_kernels
+
+    # the kernels load (on a first run: compile) on a core of their own while the log is read
+    prepare_kernels(args.method)
     progress = progress_from_args(args)
     with scratch_for(args, args.log) as scratch:
         source = read_logs_from_args(args, args.log, progress=progress, scratch=scratch)
@@ -243,6 +244,9 @@ def run(args: argparse.Namespace) -> int:
     if progress is not None:
         progress.close()
     pooled = [len(log.segments) for log in source.logs if len(log.segments) > 1]
+    from ..io.documents import write_analysis, write_analysis_csv
+    from ..report.plots import plot_allan
+
     # the files first: a reader that closes stdout (| head) ends the printing only
     written = []
     if out is not None:
