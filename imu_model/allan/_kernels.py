@@ -125,17 +125,20 @@ def modified_sums(x, ms):
     n = x.shape[0]
     mod = np.zeros(ms.shape[0])
     ovl = np.zeros(ms.shape[0])
+    # np.int64(0), not the literal 0: a literal argument makes numba compile the helpers
+    # once more, specialised for it (a second of a first run)
+    zero = np.int64(0)
     for k in range(ms.shape[0]):
         m = ms[k]
         n_terms = n - 3 * m + 1
         if n_terms < 16 * m:
-            tm, to = _modified_run(x, m, 0, n_terms)
+            tm, to = _modified_run(x, m, zero, n_terms)
         else:
             length = n_terms // 4
             b1 = length
             b2 = 2 * length
             b3 = 3 * length
-            v0 = _window_sum(x, 0, m)
+            v0 = _window_sum(x, zero, m)
             v1 = _window_sum(x, b1, m)
             v2 = _window_sum(x, b2, m)
             v3 = _window_sum(x, b3, m)
