@@ -295,25 +295,18 @@ def lane_sums(w, xt, lc, ms, jl):
     return mod, ovl
 
 
-@njit(cache=True, nogil=True)
-def modified_sums_lanes(x, xt, ms):
+def modified_sums_lanes(x: np.ndarray, xt: np.ndarray, ms: np.ndarray):
     """Modified and overlapping sums, as :func:`modified_sums`, for m with lanes_usable.
 
     ``xt`` = interleave(x, rows) with rows >= L + 3 max(ms); the lanes of
-    :func:`lane_sums` over the modified terms, then the overlapping terms past them.
+    :func:`lane_sums` over the modified terms, then the m - 1 overlapping terms
+    past them, added in sequence (np.cumsum adds in order: the doubles of a loop).
     """
     n = x.shape[0]
-    lc = -(-n // 8)
-    jl = np.empty(ms.shape[0], dtype=np.int64)
-    for k in range(ms.shape[0]):
-        jl[k] = n - 3 * ms[k] + 1
-    mod, ovl = lane_sums(x, xt, lc, ms, jl)
-    for k in range(ms.shape[0]):
-        m = ms[k]
-        # the overlapping sum runs m - 1 terms further than the modified one
-        to = ovl[k]
-        for i in range(n - 3 * m + 1, n - 2 * m):
-            d = _d2(x, i, m)
-            to += d * d
-        ovl[k] = to
+    mod, ovl = lane_sums(x, xt, lane_length(n), ms, n - 3 * ms + 1)
+    for k, m in enumerate(ms.tolist()):
+        a, b = n - 3 * m + 1, n - 2 * m
+        if b > a:
+            d = x[a + 2 * m : b + 2 * m] - 2.0 * x[a + m : b + m] + x[a:b]
+            ovl[k] = np.cumsum(np.concatenate(([ovl[k]], d * d)))[-1]
     return mod, ovl
