@@ -281,13 +281,20 @@ def block_lag1_moments(c, ms):
         out[o + 14] = z1
     size = c.shape[0]
     for lo in range(0, size, MOMENT_PART):
-        hi = min(lo + MOMENT_PART, size)
+        hi = lo + MOMENT_PART
+        if hi > size:
+            hi = size
         for i in range(k_n):
             m = ms[i]
-            # the edges c_{(k+1) m}, k = 3 ... n - 1, that lie in [lo, hi)
-            first = max(4 * m, -(-lo // m) * m)
-            stop = min(((size - 1) // m) * m + 1, hi)
-            if first >= stop:
+            # the edges c_{(k+1) m}, k = 3 ... n - 1, that lie in [lo, hi): count of them
+            first = (lo + m - 1) // m * m
+            if first < 4 * m:
+                first = 4 * m
+            stop = (size - 1) // m * m + 1
+            if stop > hi:
+                stop = hi
+            count = (stop - first + m - 1) // m
+            if count <= 0:
                 continue
             q = 13 * i
             inner = st[q]
@@ -303,8 +310,10 @@ def block_lag1_moments(c, ms):
             e0 = st[q + 10]
             bq = st[q + 11]
             zq = st[q + 12]
-            for j in range(first, stop, m):
+            j = first
+            for _ in range(count):
                 e1 = c[j]
+                j += m
                 inner += e0
                 b = e1 - e0
                 e0 = e1
