@@ -263,6 +263,35 @@ def test_a_term_the_fleet_lacks_is_listed_not_a_reason():
     assert "found on 1 of 30 units" in lacked.text()
 
 
+def test_a_term_rare_in_the_fleet_is_listed_not_a_reason_even_when_its_percentile_is_positive():
+    from scipy.stats import binom
+
+    from imu_model.fleet import terms_the_fleet_lacks
+
+    # K on 4 of 40 units (10 % > 5 %): the 95th percentile (rank 38) is the second of the
+    # four, but its interval's lower rank is a unit without K, so the fleet cannot be said to
+    # have K and none of the four stands out by it
+    with_k = {3: 2e-6, 11: 3e-6, 20: 5e-6, 31: 9e-6}
+    results = [_result(f"u{i:02d}", 1e-4, k=with_k.get(i)) for i in range(40)]
+    est = fleet_percentiles(results, 95)["gyro_x"]["bias_random_walk"]
+    assert est.value == pytest.approx(3e-6, rel=1e-12)
+    lo_rank = int(np.flatnonzero(binom.cdf(np.arange(41), 40, 0.95) <= 0.025)[-1]) + 1
+    assert est.ranks[0] == lo_rank <= 36 and est.ci95[0] == 0.0 and est.rarely_present
+    pct = fleet_percentiles(results, 95)
+    assert find_outliers(results, pct, percentile=95) == ()
+    assert sorted(x.unit for x in terms_the_fleet_lacks(results, pct)) == [
+        f"u{i:02d}" for i in sorted(with_k)
+    ]
+    # a term every unit has keeps its rule: the x3 unit's interval [2.4, 3.9] lies above
+    # the percentile x 1.05
+    results = [_result(f"u{i:02d}", 1e-4, k=1e-6 * (1.0 + 0.01 * i)) for i in range(39)]
+    results.append(_result("u99", 1e-4, k=3e-6))
+    pct = fleet_percentiles(results, 95)
+    assert not pct["gyro_x"]["bias_random_walk"].rarely_present
+    out = find_outliers(results, pct, percentile=95)
+    assert [(o.unit, o.term) for o in out] == [("u99", "bias_random_walk")]
+
+
 def test_fleet_coefficients_take_the_percentile_and_null_as_zero():
     # K identified on 3 of 40 units (7.5 % > 5 %): the 95th percentile of K is one of them
     results = [_result(f"u{i:02d}", 1e-4, k=(1e-6 * (1 + i) if i < 3 else None)) for i in range(40)]

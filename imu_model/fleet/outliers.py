@@ -11,12 +11,13 @@ A unit stands out for any of these, each an :class:`Outlier` with its reason:
     applies to the coefficient).  Without the margin, the ``100 - p`` % of
     units at the top of any precisely measured term (N is measured to
     0.2 % from a 2 h log) would stand out by construction.  A term the fleet
-    model lacks (null in more than ``100 - p`` % of the units, so its
-    percentile is zero) is not such a reason: every identified term's
-    interval lies above zero, and the identification reports absent terms in
-    about 1 % of axes (a 1 h log's random walk can pass for a rate ramp), so
-    across 6 axes and the rarely present terms several % of good units would
-    stand out.  Such terms are listed apart (:func:`terms_the_fleet_lacks`).
+    model does not clearly have (the interval of its percentile reaches zero:
+    :attr:`~.percentile.PercentileEstimate.rarely_present`) is not such a
+    reason: most units lack it, and the few that carry it are as many as the
+    identification's false detections of an absent term (about 2 % of axes per
+    term; a 1 h log's random walk passes for a rate ramp more often), so across
+    6 axes and the rarely present terms several % of good units would stand
+    out.  Such terms are listed apart (:func:`terms_the_fleet_lacks`).
 ``validation``
     The unit's log fails the validation against the given model.
 ``stuck``, ``saturated``
@@ -125,8 +126,8 @@ def find_outliers(
             for t in TERMS:
                 e = a.coefficients.term(t)
                 est = percentiles[axis].get(t)
-                if e is None or est is None or est.value <= 0.0:
-                    continue  # a term the fleet model lacks: see terms_the_fleet_lacks
+                if e is None or est is None or est.rarely_present:
+                    continue  # see terms_the_fleet_lacks
                 limit = est.value * (1.0 + margin)
                 if e.ci95[0] > limit:
                     ratio = e.ci95[0] / est.value if est.value > 0 else None
@@ -159,7 +160,8 @@ def find_outliers(
 
 @dataclass(frozen=True, kw_only=True)
 class LackedTerm:
-    """A term a unit's identification found and the fleet model lacks (percentile zero)."""
+    """A term a unit's identification found and the fleet does not clearly have (the
+    interval of its percentile reaches zero)."""
 
     unit: str
     axis: str
@@ -175,7 +177,7 @@ class LackedTerm:
         lo, hi = self.ci95
         return (
             f"{a} {TERM_SYMBOLS[t]} ({t}) {_fmt(a, t, self.value)} [{_fmt(a, t, lo)},"
-            f" {_fmt(a, t, hi)}]; the fleet model lacks it (found on {self.units_with} of"
+            f" {_fmt(a, t, hi)}]; rare in the fleet (found on {self.units_with} of"
             f" {self.units} units)"
         )
 
@@ -184,7 +186,8 @@ def terms_the_fleet_lacks(
     results: Sequence[UnitResult],
     percentiles: Mapping[str, Mapping[str, PercentileEstimate]],
 ) -> tuple[LackedTerm, ...]:
-    """Every identified term whose fleet percentile is zero, in unit, axis and term order."""
+    """Every identified term that is rarely present in the fleet (the interval of its
+    percentile reaches zero), in unit, axis and term order."""
     out = []
     for r in results:
         if not r.ok:
@@ -196,7 +199,7 @@ def terms_the_fleet_lacks(
             for t in TERMS:
                 e = a.coefficients.term(t)
                 est = percentiles[axis].get(t)
-                if e is not None and est is not None and est.value <= 0.0:
+                if e is not None and est is not None and est.rarely_present:
                     out.append(
                         LackedTerm(
                             unit=r.unit,

@@ -83,6 +83,20 @@ class PercentileEstimate:
     coverage: float
     median: float
 
+    @property
+    def rarely_present(self) -> bool:
+        """True when the fleet cannot be said to have the term: the lower end of its
+        percentile's interval is a unit that lacks it (null counts as zero).
+
+        A term absent from a sensor type is still found on a few units by the
+        identification's false detections (a term is kept ``Z_KEEP`` standard errors
+        above zero, one-sided about 2 % of absent terms per axis; a short log's random
+        walk passes for a rate ramp more often).  When more than ``100 - p`` % of the units carry
+        such detections the percentile itself is positive, but its interval still
+        reaches zero, so a unit's detection is no evidence that it differs from the fleet.
+        """
+        return self.ci95[0] <= 0.0
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "value": self.value,

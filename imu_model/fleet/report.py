@@ -317,11 +317,12 @@ def write_fleet_report(
     lacked = terms_the_fleet_lacks(results, percentiles)
     lines += [
         "",
-        f"## Terms the fleet model lacks ({len(lacked)})",
+        f"## Terms rare in the fleet ({len(lacked)})",
         "",
-        f"Identified on a unit, but null on more than {100 - percentile:g} % of the units, so"
-        " the fleet's percentile is zero: listed, not a reason to stand out (an identification"
-        " reports an absent term on about 1 % of axes).",
+        "Identified on a unit, but null on so many units that the 95 % interval of the"
+        f" fleet's {percentile:g}th percentile reaches zero: listed, not a reason to stand out"
+        " (the identification keeps a term 2 standard errors above zero, so a few units of any"
+        " fleet carry a term their sensor type lacks).",
         "",
     ]
     if lacked:
