@@ -449,7 +449,11 @@ def _analyse(
         return fields, []
     work = _select_axes(log, usable)
     curves = allan_curves(work, estimators=_ESTIMATORS)
-    coefficients = identify(curves, estimator=options.estimator)
+    # One bias model for every unit, the flicker floor (gauss_markov=0): the fleet model takes
+    # each term's percentile over the units, which compares like with like only when every
+    # unit's drift has the same parameters (a per-log choice, as ``generate --bias-model auto``
+    # makes, would mix B, Gauss-Markov sigma/Tc and K across units).
+    coefficients = identify(curves, estimator=options.estimator, gauss_markov=0)
     facts = {
         "kind": "log",
         "file": Path(given).name,
