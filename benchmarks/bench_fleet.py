@@ -14,7 +14,13 @@ Printed: per worker count, the units per minute of the batch (from the
 cluster's start to the last unit), the time to assemble the fleet's files, the
 peak memory of each worker process; then the speed-up, whether the two runs
 wrote identical files, the defective units found (and for the right reason)
-and the good units flagged, with the reasons.
+and the good units flagged, with the reasons and whether each is flagged
+rightly: a good unit (no planted defect) whose TRUE coefficient lies above the
+fleet's percentile of the true coefficients by more than the stand-out margin
+does stand out (a lot with a spread has such units by construction), any
+other flag is false.  ``--reuse`` keeps the output folders of an earlier run,
+so every unit is reused and only the fleet is assembled and judged again (its
+times are then not a benchmark).
 
     nice -n 10 .venv/bin/python benchmarks/bench_fleet.py                    # the full size
     nice -n 10 .venv/bin/python benchmarks/bench_fleet.py --units 40 --hours 1
@@ -153,16 +159,64 @@ def _run(folder: Path, out: Path, workers: int) -> dict:
     }
 
 
+def _truth(entry: dict, axis: str, term: str) -> float:
+    """The unit's true coefficient of ``term`` on ``axis`` (as _make_unit draws it)."""
+    from imu_model.sim.presets import get_preset
+
+    value = getattr(get_preset("consumer-mems").axes[axis], term)
+    if term in SPREAD:
+        value *= entry["scale"][axis][term]
+    if entry["defect"] == "white x1.5" and axis == entry["axis"] and term == "noise_density":
+        value *= 1.5
+    if entry["defect"] == "random walk x3" and axis == entry["axis"] and term == "bias_random_walk":
+        value *= 3.0
+    return value
+
+
+def _deserved(plan: list[dict], percentile: float, margin: float) -> dict[tuple[str, str], float]:
+    """``{(axis, term): limit}``: the fleet's percentile of the TRUE coefficients, widened by
+    the stand-out margin.  A good unit (no planted defect) whose true term lies above it
+    stands out rightly: a lot with a spread has units above any percentile by construction."""
+    from imu_model.fleet.percentile import percentile_of
+    from imu_model.names import AXES
+
+    limits = {}
+    for axis in AXES:
+        for term in SPREAD:
+            truths = [
+                _truth(e, axis, term)
+                for e in plan
+                if not (e["defect"] == "stuck axis" and e["axis"] == axis)
+            ]
+            limits[(axis, term)] = percentile_of(truths, percentile).value * (1.0 + margin)
+    return limits
+
+
 def _judge(plan: list[dict], fleet) -> dict:
+    from imu_model.fleet.outliers import OUTLIER_MARGIN
+
+    limits = _deserved(plan, fleet.percentile, OUTLIER_MARGIN)
     reasons: dict[str, list] = {}
     for o in fleet.outliers:
         reasons.setdefault(o.unit, []).append(o)
-    found, right, missed, flagged = [], [], [], []
+    found, right, missed, flagged, false_flags = [], [], [], [], []
     for e in plan:
         mine = reasons.get(e["unit"], [])
         if e["defect"] is None:
             if mine:
-                flagged.append((e["unit"], [o.text for o in mine]))
+                texts = []
+                wrong = False
+                for o in mine:
+                    limit = limits.get((o.axis, o.term)) if o.kind == "term" else None
+                    if limit is not None and _truth(e, o.axis, o.term) > limit:
+                        ratio = _truth(e, o.axis, o.term) / limit * (1.0 + OUTLIER_MARGIN)
+                        texts.append(f"{o.text} [true value x{ratio:.3g} the true percentile]")
+                    else:
+                        wrong = True
+                        texts.append(f"{o.text} [FALSE: the true value is inside]")
+                flagged.append((e["unit"], texts))
+                if wrong:
+                    false_flags.append(e["unit"])
             continue
         if not mine:
             missed.append((e["unit"], e["defect"], e["axis"]))
@@ -182,6 +236,7 @@ def _judge(plan: list[dict], fleet) -> dict:
         "missed": missed,
         "good": good,
         "good_flagged": flagged,
+        "false_flags": false_flags,
     }
 
 
@@ -195,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", default="1,2", help="worker counts to run, e.g. 1,2")
     p.add_argument("--dir", default="bench-fleet", help="folder of the logs and the outputs")
     p.add_argument("--json", help="also write the figures to this file")
+    p.add_argument("--reuse", action="store_true", help="keep earlier outputs: judge again")
     args = p.parse_args(argv)
     if not 0 <= args.defective < args.units:
         p.error("--defective must be at least 0 and below --units")
@@ -208,13 +264,15 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for n in counts:
         out = base / f"out-{folder.name}-w{n}"
-        if out.exists():
+        if out.exists() and not args.reuse:
             import shutil
 
             shutil.rmtree(out)  # a fresh batch: nothing reused
         runs.append(_run(folder, out, n))
     size = f"{args.units} units x {args.hours:g} h x {args.rate:g} Hz x 6 axes"
     print(f"\nfleet benchmark: {size}, {args.defective} defective, seed {args.seed}")
+    if args.reuse:
+        print("(--reuse: every unit was reused; the times below are not a benchmark)")
     print("| workers | batch | units/min | assemble | peak memory per worker |")
     print("|---|---|---|---|---|")
     for r in runs:
@@ -245,7 +303,12 @@ def main(argv: list[str] | None = None) -> int:
     for unit, defect, axis in j["missed"]:
         print(f"  missed {unit}: {defect} on {axis}")
     share = 100.0 * len(j["good_flagged"]) / j["good"] if j["good"] else 0.0
+    false = 100.0 * len(j["false_flags"]) / j["good"] if j["good"] else 0.0
     print(f"good units flagged: {len(j['good_flagged'])}/{j['good']} ({share:.1f} %)")
+    print(
+        f"  of them falsely (a true value inside the fleet's true percentile x 1.05):"
+        f" {len(j['false_flags'])}/{j['good']} ({false:.1f} %)"
+    )
     for unit, texts in j["good_flagged"]:
         print(f"  {unit}: {'; '.join(texts)}")
     failed = sorted({u for r in runs for u in r["failed"]})
