@@ -5,7 +5,7 @@ variant of other types would be compiled for nothing on a first run, and one it
 missed would leave the loading on the analysis's own path.  A child process
 starts from no compiled variant in memory (they come from the cache or are
 compiled), so the signatures it lists are those of the warm-up and the analysis
-(a record of 60,000 samples: the lane kernel for short taus, the scalar one beyond).
+(a record of 60,000 samples: every tau in the lane kernel).
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def test_the_warm_up_loads_the_variants_the_analysis_calls_and_no_other(estimato
     assert "phase_into" in used and "block_lag1_moments" in used
     assert all(len(sigs) == 1 for sigs in warm.values() if sigs)
     wants = {
-        "overlapping,modified": {"lane_sums", "modified_sums", "_interleave_into"},
+        "overlapping,modified": {"lane_sums", "_interleave_into"},
         "overlapping": {"overlapping_sums_lanes"},
         "standard": {"standard_sums"},
     }[estimators]

@@ -64,7 +64,8 @@ def chunk_lanes(w, xt, lc, ms, jl):
     cut into the same kind of lanes.  ``xt = interleave_at(w, lc, ...)`` with at
     least lc + 3 max(ms) rows.
     """
-    return lane_sums(w, xt, lc, ms, np.full(ms.shape[0], jl, dtype=np.int64))
+    terms = np.full(ms.shape[0], jl, dtype=np.int64)
+    return lane_sums(w, xt, lc, ms, terms, terms)
 
 
 @njit(cache=True, nogil=True)

@@ -18,10 +18,12 @@ The sums differ from the four-chain kernel's only by where the recursion is
 restarted and in which order the partial sums are added: rounding, ~1e-16
 relative (each lane's recursion is at most N/8 steps, half the old N/4).
 
-Used for 3m <= L/2 (m up to about N/48): the vector steps then do at least
-15/16 useful work, and the padding of 3m rows keeps the copy within 1.5 times
-the phase (a larger copy costs more in page faults than it saves).  Longer
-averaging factors keep the scalar kernel.
+Every m up to N/3 runs in the lanes once a lane has 64 steps (N >= 505).  For
+3m <= L/2 (m up to about N/48) the copy carries a padding of 3m rows and every
+load is a lane's own row; longer m read the neighbouring lanes of the same copy
+(:func:`lane_sums`), so the copy stays within 1.5 times the phase, and as m
+grows the lanes past the last term drop out (at most 5/8 of the vector work is
+lost at m = N/4, where the scalar kernel's memory streams cost as much).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ __all__ = [
     "LANES",
     "lane_length",
     "lanes_usable",
+    "lane_rows",
     "interleave",
     "modified_sums_lanes",
     "lane_sums",
@@ -54,22 +57,35 @@ def lane_length(n: int) -> int:
 
 
 def lanes_usable(n: int, ms: np.ndarray) -> np.ndarray:
-    """Which averaging factors the lane kernel takes for a phase of ``n`` points."""
+    """Which averaging factors (of those with a modified term) the lane kernel takes."""
+    return (ms >= 1) & (lane_length(n) >= 64)
+
+
+def lane_rows(n: int, ms: np.ndarray) -> int:
+    """Rows of the lane copy :func:`modified_sums_lanes` needs for these averaging factors.
+
+    One past the lane length, plus a padding of 3m rows for the m up to L/6 (their
+    loads stay in their own lane; the padding stays within half a lane).
+    """
     lc = lane_length(n)
-    # 3m <= L/2: the last lane keeps most of its terms (N - 3m + 1 - 7L >= 1 with room)
-    # and the copy's padding of 3m rows stays within half a lane
-    return (ms >= 1) & (6 * ms <= lc) & (lc >= 64)
+    padded = ms[6 * ms <= lc]
+    return lc + 1 + (3 * int(padded.max()) if padded.size else 0)
 
 
 @intrinsic
-def _lanes_steps(typingctx, xt, m, t0, t1, state):
-    """Steps t0 <= t < t1 of all 8 lanes; ``state`` holds (sum s^2, sum d2^2, s) per lane."""
-    sig = types.void(xt, types.int64, types.int64, types.int64, state)
+def _lanes_steps(typingctx, xt, o1, o2, o3, t0, t1, state):
+    """Steps t0 <= t < t1 of all 8 lanes; ``state`` holds (sum s^2, sum d2^2, s) per lane.
+
+    Step t reads the 8 lanes' x_j, x_{j+m}, x_{j+2m}, x_{j+3m} as the vectors at
+    ``xt[8 t]``, ``xt[8 t + o1]``, ``xt[8 t + o2]`` and ``xt[8 t + o3]``.
+    """
+    i64t = types.int64
+    sig = types.void(xt, i64t, i64t, i64t, i64t, i64t, state)
 
     def codegen(context, builder, signature, args):
-        xt_v, m_v, t0_v, t1_v, st_v = args
+        xt_v, o1_v, o2_v, o3_v, t0_v, t1_v, st_v = args
         data = context.make_array(signature.args[0])(context, builder, xt_v).data
-        st = context.make_array(signature.args[4])(context, builder, st_v).data
+        st = context.make_array(signature.args[6])(context, builder, st_v).data
         i64 = ir.IntType(64)
         vec = ir.VectorType(ir.DoubleType(), LANES)
 
@@ -79,7 +95,6 @@ def _lanes_steps(typingctx, xt, m, t0, t1, state):
         acc_m0 = builder.load(at(st, i64(0)), align=8)
         acc_o0 = builder.load(at(st, i64(LANES)), align=8)
         v0 = builder.load(at(st, i64(2 * LANES)), align=8)
-        stride = builder.mul(m_v, i64(LANES))  # one lag m, in elements of xt
         two = ir.Constant(vec, [2.0] * LANES)
         entry = builder.block
         loop = builder.append_basic_block("lanes.step")
@@ -92,9 +107,9 @@ def _lanes_steps(typingctx, xt, m, t0, t1, state):
         acc_o = builder.phi(vec)
         v = builder.phi(vec)
         i0 = builder.mul(t, i64(LANES))
-        i1 = builder.add(i0, stride)
-        i2 = builder.add(i1, stride)
-        i3 = builder.add(i2, stride)
+        i1 = builder.add(i0, o1_v)
+        i2 = builder.add(i0, o2_v)
+        i3 = builder.add(i0, o3_v)
         x0 = builder.load(at(data, i0), align=8)
         x1 = builder.load(at(data, i1), align=8)
         x2 = builder.load(at(data, i2), align=8)
@@ -247,66 +262,111 @@ BLOCK_ROWS = 8192
 
 
 @njit(cache=True, nogil=True)
-def lane_sums(w, xt, lc, ms, jl):
-    """Modified and overlapping sums over the terms j in [0, jl[k]) of ``w``, for every ms[k].
+def lane_sums(w, xt, lc, ms, jl, jo):
+    """Modified sums over the terms j in [0, jl[k]) of ``w``, overlapping ones over [0, jo[k]).
 
-    ``xt`` = the lane copy of ``w`` with lanes starting every ``lc`` (at least
-    lc + 3 max(ms) rows), 7 lc < jl[k] <= 8 lc and 6 ms[k] <= lc.  Lane c covers
-    j in [c lc, (c+1) lc) (the last lane: up to jl[k]), starting from the exact
-    window sum s_{c lc}.  Every lane's last step also forms s for the next j,
-    which nothing uses (for the last lane it reads the zero padding).
+    (jo[k] >= jl[k]: the overlapping terms past jl[k] are added in sequence after the lanes.)
+
+    ``xt`` = the lane copy of ``w`` with lanes starting every ``lc`` (at least lc + 1
+    rows), 1 <= jl[k] <= 8 lc.  Lane c covers j in [c lc, (c+1) lc), starting from
+    the exact window sum s_{c lc}; lane cp = (jl - 1) // lc ends at jl, lanes above
+    it have no term (they step on other data, and are dropped).
+
+    Where the copy has the rows (lc + 3m: its padding, for m up to lc / 6) step t
+    reads x_{j + k m} at row t + k m of its own lane.  For longer m, with
+    k m = q lc + r, x_{j + k m} is lane c + q at row t + r, or lane c + q + 1 at row
+    t + r - lc once that passes the copy's length: one vector load at the offset
+    8 r + q, or 8 (r - lc) + q + 1, the same for all eight lanes.  (Only lanes with
+    no term would read past the eighth lane.)  Every lane's last step also forms s
+    for the next j, which nothing uses.
 
     The steps run block by block (:data:`BLOCK_ROWS`), every m through one block
     before the next: each lane still takes its steps in order on its own state,
     so the sums are the doubles of one m at a time.
     """
     k_n = ms.shape[0]
+    rows = xt.shape[0] // LANES
     mod = np.zeros(k_n)
     ovl = np.zeros(k_n)
-    # one row of 24 (sum s^2, sum d2^2, s per lane) and the last lane's two sums per m;
+    # per m: one row of 24 (sum s^2, sum d2^2, s per lane), the partial lane's two sums,
+    # its index and steps, and for each lag k m its two offsets and the step that switches;
     # flat arrays and slices only: a 2-D array would pull numba's shape-error machinery
     # into the compilation (seconds on a first run)
     state = np.zeros(24 * k_n)
     tails = np.zeros(2 * k_n)
+    part = np.empty(2 * k_n, dtype=np.int64)
+    lags = np.empty(9 * k_n, dtype=np.int64)
     for k in range(k_n):
-        for c in range(8):
-            state[24 * k + 16 + c] = _window_sum(w, c * lc, ms[k])
-    for b0 in range(0, lc, BLOCK_ROWS):
-        b1 = min(b0 + BLOCK_ROWS, lc)
-        for k in range(k_n):
-            m = ms[k]
-            st = state[24 * k : 24 * k + 24]
-            last = jl[k] - 7 * lc  # steps of the last lane (1 ... lc)
-            if b0 <= last <= b1:
-                # the last lane's sums end here: keep them, the later steps only pad (at a
-                # block edge both blocks keep them, with no step between: the same values)
-                _lanes_steps(xt, m, b0, last, st)
-                tails[2 * k] = st[7]
-                tails[2 * k + 1] = st[15]
-                _lanes_steps(xt, m, last, b1, st)
+        m = ms[k]
+        cp = (jl[k] - 1) // lc
+        part[2 * k] = cp
+        part[2 * k + 1] = jl[k] - cp * lc  # steps of the partial lane (1 ... lc)
+        padded = rows >= lc + 3 * m
+        for c in range(cp + 1):
+            state[24 * k + 16 + c] = _window_sum(w, c * lc, m)
+        for g in range(3):
+            km = (g + 1) * m
+            if padded:  # within the padding: the lane's own rows
+                lags[9 * k + 3 * g] = LANES * km
+                lags[9 * k + 3 * g + 1] = LANES * km
+                lags[9 * k + 3 * g + 2] = lc
             else:
-                _lanes_steps(xt, m, b0, b1, st)
+                q = km // lc
+                r = km - q * lc
+                lags[9 * k + 3 * g] = LANES * r + q
+                lags[9 * k + 3 * g + 1] = LANES * (r - lc) + q + 1
+                lags[9 * k + 3 * g + 2] = lc - r
+    for b0 in range(0, lc, BLOCK_ROWS):
+        b1 = b0 + BLOCK_ROWS
+        if b1 > lc:
+            b1 = lc
+        for k in range(k_n):
+            st = state[24 * k : 24 * k + 24]
+            cp = part[2 * k]
+            last = part[2 * k + 1]
+            lg = lags[9 * k : 9 * k + 9]
+            t = b0
+            if t == last:  # the partial lane ended at the previous block's edge
+                tails[2 * k] = st[cp]
+                tails[2 * k + 1] = st[8 + cp]
+            while t < b1:
+                stop = b1
+                if t < last < stop:
+                    stop = last
+                for g in range(3):
+                    if t < lg[3 * g + 2] < stop:
+                        stop = lg[3 * g + 2]
+                o1 = lg[0] if t < lg[2] else lg[1]
+                o2 = lg[3] if t < lg[5] else lg[4]
+                o3 = lg[6] if t < lg[8] else lg[7]
+                _lanes_steps(xt, o1, o2, o3, t, stop, st)
+                t = stop
+                if t == last:  # the partial lane's sums end here; later steps only pad
+                    tails[2 * k] = st[cp]
+                    tails[2 * k + 1] = st[8 + cp]
     for k in range(k_n):
         st = state[24 * k : 24 * k + 24]
-        st[7] = tails[2 * k]
-        st[15] = tails[2 * k + 1]
+        cp = part[2 * k]
+        st[cp] = tails[2 * k]
+        st[8 + cp] = tails[2 * k + 1]
+        for c in range(cp + 1, LANES):
+            st[c] = 0.0
+            st[8 + c] = 0.0
         mod[k] = ((st[0] + st[1]) + (st[2] + st[3])) + ((st[4] + st[5]) + (st[6] + st[7]))
-        ovl[k] = ((st[8] + st[9]) + (st[10] + st[11])) + ((st[12] + st[13]) + (st[14] + st[15]))
+        to = ((st[8] + st[9]) + (st[10] + st[11])) + ((st[12] + st[13]) + (st[14] + st[15]))
+        m = ms[k]
+        for i in range(jl[k], jo[k]):
+            d = _d2(w, i, m)
+            to += d * d
+        ovl[k] = to
     return mod, ovl
 
 
 def modified_sums_lanes(x: np.ndarray, xt: np.ndarray, ms: np.ndarray):
     """Modified and overlapping sums, as :func:`modified_sums`, for m with lanes_usable.
 
-    ``xt`` = interleave(x, rows) with rows >= L + 3 max(ms); the lanes of
-    :func:`lane_sums` over the modified terms, then the m - 1 overlapping terms
-    past them, added in sequence (np.cumsum adds in order: the doubles of a loop).
+    ``xt`` = interleave(x, lane_rows(n, ms)) (or longer): :func:`lane_sums` over
+    the modified terms, the overlapping sum running m - 1 terms further.
     """
     n = x.shape[0]
-    mod, ovl = lane_sums(x, xt, lane_length(n), ms, n - 3 * ms + 1)
-    for k, m in enumerate(ms.tolist()):
-        a, b = n - 3 * m + 1, n - 2 * m
-        if b > a:
-            d = x[a + 2 * m : b + 2 * m] - 2.0 * x[a + m : b + m] + x[a:b]
-            ovl[k] = np.cumsum(np.concatenate(([ovl[k]], d * d)))[-1]
-    return mod, ovl
+    return lane_sums(x, xt, lane_length(n), ms, n - 3 * ms + 1, n - 2 * ms)

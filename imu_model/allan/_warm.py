@@ -37,9 +37,9 @@ def _load(estimators: tuple[str, ...]) -> None:
     ms = np.ones(1, dtype=np.int64)
     _kernels.block_lag1_moments(x, ms)
     if "modified" in estimators:
-        xt = _lanes.interleave(x, _lanes.lane_length(x.shape[0]) + 3)
+        # (the scalar modified_sums serves only records too short for the lanes)
+        xt = _lanes.interleave(x, _lanes.lane_rows(x.shape[0], ms))
         _lanes.modified_sums_lanes(x, xt, ms)
-        _kernels.modified_sums(x, ms)
     elif "overlapping" in estimators:  # with "modified", only for taus beyond its reach
         _lanes.overlapping_sums_lanes(x, ms)
     if "standard" in estimators:

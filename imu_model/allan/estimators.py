@@ -53,7 +53,7 @@ from ..progress import ProgressCallback
 from ._kernels import modified_sums, phase_into, standard_sums
 from ._lanes import (
     interleave,
-    lane_length,
+    lane_rows,
     lanes_usable,
     modified_sums_lanes,
     overlapping_sums_lanes,
@@ -127,7 +127,7 @@ def _sums(x: np.ndarray, ms: np.ndarray, estimators) -> dict[str, tuple[np.ndarr
         ovl = np.zeros(ms.shape[0])
         lanes = valid_m & lanes_usable(n, ms)
         if lanes.any():
-            xt = interleave(x, lane_length(n) + 3 * int(ms[lanes].max()))
+            xt = interleave(x, lane_rows(n, ms[lanes]))
             mod[lanes], ovl[lanes] = _split(modified_sums_lanes, x, ms[lanes], xt)
             del xt
         scalar = valid_m & ~lanes
