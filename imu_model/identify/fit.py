@@ -102,6 +102,7 @@ from .gls import (
     fit_dof,
     fit_problem,
     information_matrix,
+    post_selection_intervals,
     residuals,
     sampling_chi2,
     scaled_inverse,
@@ -315,8 +316,15 @@ def _finish(
     parts = {n: x[:, i] * th[i] for i, n in enumerate(names)}
     ranges = tau_ranges(prob.tau, parts, model) if names else {}
     est: dict[str, Estimate] = {}
+    # each term's interval widened for the choice of the model (a chance term kept at the
+    # Z_KEEP margin pulls its neighbours; gls.post_selection_intervals)
+    intervals, widened = post_selection_intervals(
+        prob,
+        sel,
+        {t: chi2_interval(float(th[i]), float(cov_th[i, i])) for i, t in enumerate(active)},
+    )
     for i, t in enumerate(active):
-        lo, hi = chi2_interval(float(th[i]), float(cov_th[i, i]))
+        lo, hi = intervals[t]
         est[t] = Estimate(
             value=math.sqrt(th[i]),
             ci95=(math.sqrt(lo), math.sqrt(hi)),
@@ -383,6 +391,9 @@ def _finish(
         diag["model_error"] = round(prob.model_error, 4)
     if inflate > 1.0:
         diag["interval_inflation"] = round(math.sqrt(inflate), 4)
+    if widened:
+        # the marginal terms (their z) whose removal moved another term beyond its interval
+        diag["intervals_widened_for"] = widened
     # The fit's residual at every tau, for the model's own statement of how far it is from the
     # curve it came from (imu_model.model notes it, imu_model.validate accepts it as a known
     # limitation, docs/formats.md §4).

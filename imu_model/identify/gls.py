@@ -34,7 +34,7 @@ from .coefficients import (
     below_significance,
 )
 
-__all__ = ["MIN_POINTS"]
+__all__ = ["MIN_POINTS", "Z_MARGINAL"]
 
 
 #: Fewest usable taus for a fit.
@@ -575,6 +575,61 @@ def select_model(prob: Problem, terms: list[str], null: dict, gauss_markov: int)
         null=null,
         significance=significance,
     )
+
+
+#: A kept term is marginal below this many standard errors: an absent term passes the
+#: Z_KEEP = 2 rule in 2.3 % of fits (the one-sided normal tail), and 94 % of those land below
+#: 3 (P(z > 3 | z > 2) = 0.00135 / 0.0228 for a term whose truth is zero).
+Z_MARGINAL = 3.0
+
+
+def post_selection_intervals(
+    prob: Problem, sel: Selected, intervals: dict[str, tuple[float, float]]
+) -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
+    """The 95 % intervals of the kept power-law terms, widened for the choice of the model.
+
+    The intervals of a model chosen by the data are those of that model, as if it had been
+    given: conditioned on the choice, they are too narrow (Leeb & Poetscher 2005, "Model
+    selection and inference: facts and fiction", Econometric Theory 21).  The rule that
+    keeps a term at Z_KEEP standard errors lets an absent term in by chance, and a chance
+    term trades against its neighbours: a quantization Q kept beside white noise N (both
+    fall at the shortest taus) comes in because the short-tau estimates scattered high, and
+    pulls N down by 3-6 of N's standard errors, outside N's own interval (2.5 % of fits of a
+    white + random-walk log, 15 % more false alarms of the run-to-run test over three runs).
+    Each kept term below ``Z_MARGINAL`` standard errors is therefore dropped in turn and the
+    rest refitted; every other term's interval becomes the union of its interval in the two
+    models, which the data do not tell apart at the rule's margin (a conservative interval
+    over the candidate models, as in Berk et al. 2013, "Valid post-selection inference",
+    Ann. Statist. 41(2)).  A model with Gauss-Markov terms is left as fitted (its terms are
+    kept by likelihood ratio with the correlation times refitted).
+
+    ``intervals`` holds (lo, hi) of the squared coefficient per kept term; returns the
+    widened intervals and the z of each marginal term that widened any.
+    """
+    if sel.tcs or len(sel.active) < 2:
+        return intervals, {}
+    x = prob.design(sel.active, [])
+    dof = max(prob.y.size - len(sel.active), 1)
+    cov = scaled_inverse(information_matrix(x, sel.chol)) * max(1.0, sel.chi2 / dof)
+    z = sel.th / np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    out = dict(intervals)
+    widened: dict[str, float] = {}
+    for j, term in enumerate(sel.active):
+        if not z[j] < Z_MARGINAL:
+            continue
+        rest = [t for t in sel.active if t != term]
+        th, _, chol, chi2, _ = _fit_fixed(prob, rest, [], None, optimize_tc=False)
+        xr = prob.design(rest, [])
+        dof_r = max(prob.y.size - len(rest), 1)
+        cov_r = scaled_inverse(information_matrix(xr, chol)) * max(1.0, chi2 / dof_r)
+        for i, t in enumerate(rest):
+            if not th[i] > 0 or t not in out:
+                continue
+            lo, hi = chi2_interval(float(th[i]), float(cov_r[i, i]))
+            if lo < out[t][0] or hi > out[t][1]:
+                out[t] = (min(out[t][0], lo), max(out[t][1], hi))
+                widened[term] = round(float(z[j]), 3)
+    return out, widened
 
 
 def whitened_chi2(prob: Problem, terms: list[str], tcs: list[float], chol: np.ndarray) -> float:
