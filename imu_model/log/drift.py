@@ -32,6 +32,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from ..exceptions import InputError
 from .imu_log import ImuLog
 
 __all__ = [
@@ -41,6 +42,8 @@ __all__ = [
     "early_drift",
     "disturbed_start",
     "start_drift",
+    "drift_block",
+    "motion_block",
     "StartDrift",
 ]
 
@@ -209,11 +212,24 @@ def disturbed_start(
     reason.
     """
     y = np.asarray(y, dtype=np.float64)
-    per = int(round(block_s * sample_rate_hz))
+    per = motion_block(sample_rate_hz, block_s)
     nb = y.size // per if per >= 2 else 0
+    sd = y[: nb * per].reshape(nb, per).std(axis=1) if nb >= 8 else np.zeros(nb)
+    return _disturbed(sd, per, sample_rate_hz, block_s)
+
+
+def motion_block(sample_rate_hz: float, block_s: float = _STD_BLOCK_S) -> int:
+    """Samples per block of the motion test (:func:`disturbed_start`)."""
+    return int(round(block_s * sample_rate_hz))
+
+
+def _disturbed(
+    sd: np.ndarray, per: int, sample_rate_hz: float, block_s: float = _STD_BLOCK_S
+) -> tuple[float, str]:
+    """:func:`disturbed_start` from the standard deviations ``sd`` of its blocks of ``per``."""
+    nb = sd.size
     if nb < 8:
         return 0.0, f"too few {block_s:g} s blocks ({nb}) to judge motion"
-    sd = y[: nb * per].reshape(nb, per).std(axis=1)
     late = sd[nb // 2 :]
     med = float(np.median(late))
     spread = _MAD_TO_SIGMA * float(np.median(np.abs(late - med)))
@@ -276,27 +292,43 @@ def _round_up(seconds: float) -> float:
     return math.ceil(seconds / step - 1e-9) * step
 
 
-def start_drift(log: ImuLog) -> StartDrift | None:
+def drift_block(log: ImuLog) -> int:
+    """Samples per block of the block-mean test of :func:`start_drift`: 60 s, or shorter so
+    that the second half holds 10 independent window pairs."""
+    block_s = min(_MEAN_BLOCK_S, max(log.duration_s / (2 * 2 * 5 * 10), 1.0))
+    return max(1, int(round(block_s * log.sample_rate_hz)))
+
+
+def start_drift(log: ImuLog, stats=None) -> StartDrift | None:
     """Warm-up drift (block means) and early motion (block spreads) of every axis of ``log``.
 
     Logs shorter than :data:`MIN_WARMUP_SPAN_S` are not judged (None).  The
     block-mean test uses 60 s blocks (1/20 of the record below 20 min), as the
-    capture's warm-up suggestion does.
+    capture's warm-up suggestion does.  ``stats``: the axes' scan
+    (:func:`imu_model.log.scan.scan_log` with blocks of :func:`drift_block` and
+    :func:`motion_block` samples), which holds the block means and spreads.
     """
     span = log.duration_s
     if span < MIN_WARMUP_SPAN_S or log.n_samples < 2:
         return None
     rate = log.sample_rate_hz
-    # blocks short enough that the second half holds 10 independent window pairs
-    block_s = min(_MEAN_BLOCK_S, max(span / (2 * 2 * 5 * 10), 1.0))
-    per = max(1, int(round(block_s * rate)))
+    per = drift_block(log)
     nb = log.n_samples // per
     found: dict[str, tuple[float, str]] = {}
     for axis in log.axes:
-        y = log.column(axis)
-        means = y[: nb * per].reshape(nb, per).mean(axis=1)
-        drift_s, why = early_drift(means, per / rate)
-        motion_s, motion_why = disturbed_start(y, rate)
+        if stats is not None:
+            st = stats[axis]
+            if st.mean_block != per or st.std_block != motion_block(rate):
+                raise InputError(
+                    "stats were scanned with other blocks than start_drift's", param="stats"
+                )
+            drift_s, why = early_drift(st.block_means, per / rate)
+            motion_s, motion_why = _disturbed(st.block_stds, st.std_block, rate)
+        else:
+            y = log.column(axis)
+            means = y[: nb * per].reshape(nb, per).mean(axis=1)
+            drift_s, why = early_drift(means, per / rate)
+            motion_s, motion_why = disturbed_start(y, rate)
         if drift_s <= 0 and motion_s <= 0:
             continue
         found[axis] = (drift_s, why) if drift_s >= motion_s else (motion_s, motion_why)

@@ -58,6 +58,7 @@ import numpy as np
 
 from ..exceptions import ConfigError, InputError
 from .imu_log import ImuLog
+from .scan import AxisStats, equal_runs
 
 __all__ = [
     "STUCK_ALPHA",
@@ -75,6 +76,8 @@ __all__ = [
     "QualityReport",
     "find_stuck",
     "find_saturation",
+    "stuck_of_scan",
+    "saturation_of_scan",
     "measured_rate",
     "check_rate",
     "check_log",
@@ -351,16 +354,62 @@ def find_stuck(
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
     if not (math.isfinite(min_run_s) and min_run_s >= 0):
         raise InputError(f"min_run_s must be >= 0; got {min_run_s!r}", param="min_run_s")
-    n = y.size
-    starts, lengths = _runs(y)
+    starts, lengths = equal_runs(y)
+    return _stuck(
+        n=y.size,
+        starts=starts,
+        lengths=lengths,
+        values=lambda idx: y[starts[idx]],
+        counts=lambda: np.unique(y, return_counts=True)[1],
+        axis=axis,
+        sample_rate_hz=sample_rate_hz,
+        alpha=alpha,
+        min_run_s=min_run_s,
+    )
+
+
+def stuck_of_scan(
+    st: AxisStats,
+    *,
+    axis: str,
+    sample_rate_hz: float,
+    alpha: float = STUCK_ALPHA,
+    min_run_s: float = STUCK_MIN_RUN_S,
+) -> StuckAxis | None:
+    """:func:`find_stuck` from a scan of the axis (:func:`imu_model.log.scan.scan_log`, run
+    with ``run_floor`` at most the shortest run reported here)."""
+    if max(2, math.ceil(min_run_s * sample_rate_hz)) < st.run_floor:
+        raise InputError(
+            f"min_run_s must be at least the scan's shortest run ({st.run_floor} samples)",
+            param="min_run_s",
+        )
+    return _stuck(
+        n=st.n,
+        starts=st.run_starts,
+        lengths=st.run_lengths,
+        values=lambda idx: st.run_values[idx],
+        counts=lambda: st.value_counts,
+        axis=axis,
+        sample_rate_hz=sample_rate_hz,
+        alpha=alpha,
+        min_run_s=min_run_s,
+    )
+
+
+def _stuck(
+    *, n, starts, lengths, values, counts, axis, sample_rate_hz, alpha, min_run_s
+) -> StuckAxis | None:
+    """The stuck test on the runs of at least two equal samples (start, length) of an axis of
+    ``n`` samples; ``values(idx)`` the runs' values, ``counts()`` every distinct value's count
+    (asked for only when a run lasts ``min_run_s``)."""
     floor = max(2, math.ceil(min_run_s * sample_rate_hz))
     long_enough = lengths >= floor
     if not long_enough.any():
         return None
-    _, counts = np.unique(y, return_counts=True)
+    counts = counts()
     if counts.size == 1:
         # one value throughout: no noise at all, whatever its distribution would allow
-        run = StuckRun(start=0, stop=n, value=float(y[0]))
+        run = StuckRun(start=0, stop=n, value=float(values(np.array([0]))[0]))
         return StuckAxis(
             axis=axis,
             runs=(run,),
@@ -387,10 +436,13 @@ def find_stuck(
     stuck = lengths >= min_run
     idx = np.flatnonzero(stuck)
     # the longest runs, listed in time order
-    longest = sorted(idx[np.argsort(-lengths[idx], kind="stable")[:MAX_RUNS_LISTED]])
+    longest = np.array(
+        sorted(idx[np.argsort(-lengths[idx], kind="stable")[:MAX_RUNS_LISTED]]), dtype=np.int64
+    )
+    vals = values(longest)
     runs = tuple(
-        StuckRun(start=int(starts[i]), stop=int(starts[i] + lengths[i]), value=float(y[starts[i]]))
-        for i in longest
+        StuckRun(start=int(starts[i]), stop=int(starts[i] + lengths[i]), value=float(v))
+        for i, v in zip(longest, vals, strict=True)
     )
     return StuckAxis(
         axis=axis,
@@ -413,8 +465,6 @@ def find_saturation(
     neighbours: int = SATURATION_NEIGHBOURS,
 ) -> tuple[SaturatedAxis, ...]:
     """Saturations of one axis at its largest and smallest value (see the module docstring)."""
-    from scipy.special import gammainc
-
     y = _column(y, "y")
     if min_count < 1 or min_runs < 1 or neighbours < 1:
         raise InputError(
@@ -424,24 +474,93 @@ def find_saturation(
         )
     if not (0 < alpha < 1):
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
-    values, counts = np.unique(y, return_counts=True)
-    if values.size < 2:
+    lo, hi = float(np.min(y)), float(np.max(y))
+    if not hi > lo:
         return ()  # a constant axis is stuck, not saturated
+    uniq: list = []
+
+    def top(side: str) -> tuple[np.ndarray, np.ndarray]:
+        # the distinct values and their counts, sorted once and only for an extreme taken
+        # min_count times or more (a noisy float axis takes each extreme once)
+        if not uniq:
+            uniq.append(np.unique(y, return_counts=True))
+        v, c = uniq[0]
+        return (
+            (v[-neighbours - 1 :], c[-neighbours - 1 :])
+            if side == "high"
+            else (
+                v[: neighbours + 1],
+                c[: neighbours + 1],
+            )
+        )
+
+    def extreme_runs(value: float) -> tuple[int, int]:
+        at = y == value
+        starts, lengths = _runs(at)
+        run_lengths = lengths[at[starts]]
+        return int(run_lengths.size), int(run_lengths.max())
+
+    counts = {"high": int(np.count_nonzero(y == hi)), "low": int(np.count_nonzero(y == lo))}
+    return _saturation(
+        n=y.size,
+        at_extreme=counts,
+        top=top,
+        extreme_runs=extreme_runs,
+        axis=axis,
+        min_count=min_count,
+        min_runs=min_runs,
+        alpha=alpha,
+    )
+
+
+def saturation_of_scan(
+    st: AxisStats,
+    *,
+    axis: str,
+    min_count: int = SATURATION_MIN_COUNT,
+    min_runs: int = SATURATION_MIN_RUNS,
+    alpha: float = SATURATION_ALPHA,
+) -> tuple[SaturatedAxis, ...]:
+    """:func:`find_saturation` from a scan of the axis (:func:`imu_model.log.scan.scan_log`, run
+    with ``saturation_min_count`` at most ``min_count``)."""
+    if not st.max > st.min:
+        return ()
+    value = {"high": st.max, "low": st.min}
+    return _saturation(
+        n=st.n,
+        at_extreme={"high": st.n_at_max, "low": st.n_at_min},
+        top=lambda side: st.top[side],
+        extreme_runs=lambda v: st.extreme_runs["high" if v == value["high"] else "low"],
+        axis=axis,
+        min_count=min_count,
+        min_runs=min_runs,
+        alpha=alpha,
+    )
+
+
+def _saturation(
+    *, n, at_extreme, top, extreme_runs, axis, min_count, min_runs, alpha
+) -> tuple[SaturatedAxis, ...]:
+    """The saturation test of each extreme: ``at_extreme[side]`` samples there; ``top(side)``
+    the extreme distinct values and their counts, sorted (the extreme and the values inward);
+    ``extreme_runs(value)`` (runs, longest run) of the samples at ``value``."""
+    from scipy.special import gammainc
+
     found = []
-    k = min(neighbours, values.size - 1)
-    for side, i, inward in (("high", -1, counts[-1 - k : -1]), ("low", 0, counts[1 : 1 + k])):
-        value, n_at = float(values[i]), int(counts[i])
-        if n_at < min_count:
+    for side in ("high", "low"):
+        if at_extreme[side] < min_count:
             continue
+        values, counts = top(side)
+        i = -1 if side == "high" else 0
+        inward = counts[:-1] if side == "high" else counts[1:]
+        value, n_at = float(values[i]), int(counts[i])
         lam = float(np.mean(inward))
         # P(Poisson(lam) >= n) is the regularized lower incomplete gamma function P(n, lam)
         p = float(gammainc(n_at, lam))
         if p >= alpha:
             continue
-        at = y == value
-        starts, lengths = _runs(at)
-        run_lengths = lengths[at[starts]]
-        if run_lengths.size < min_runs:
+        n_runs, longest = extreme_runs(value)
+        if n_runs < min_runs:
             continue
         found.append(
             SaturatedAxis(
@@ -449,11 +568,11 @@ def find_saturation(
                 side=side,
                 value=value,
                 n_at_limit=n_at,
-                n_runs=int(run_lengths.size),
-                longest_run=int(run_lengths.max()),
+                n_runs=n_runs,
+                longest_run=longest,
                 neighbour_mean=lam,
                 p_value=p,
-                n_samples=int(y.size),
+                n_samples=int(n),
             )
         )
     return tuple(found)

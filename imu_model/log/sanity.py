@@ -24,12 +24,14 @@ so a correct log never gets a warning from it.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
 from ..exceptions import InputError, InsufficientDataError
 from ..units import ACCEL_INPUT_UNITS, G0, GYRO_INPUT_UNITS
 from .imu_log import ImuLog
+from .scan import AxisStats
 
 __all__ = [
     "GYRO_BIAS_MAX",
@@ -66,7 +68,7 @@ MIN_ANALYSIS_SAMPLES = 100
 REPRESENTABLE = (1e-150, 1e150)
 
 
-def check_representable(log: ImuLog) -> None:
+def check_representable(log: ImuLog, stats: Mapping[str, AxisStats] | None = None) -> None:
     """Refuse a log too short to analyse, or whose numbers float64 cannot square.
 
     Raises
@@ -77,6 +79,8 @@ def check_representable(log: ImuLog) -> None:
         A column beyond ``REPRESENTABLE[1]`` in magnitude, or varying by less than
         ``REPRESENTABLE[0]`` without being constant (a constant axis is the stuck-axis
         check's, :mod:`imu_model.log.quality`).
+
+    ``stats``: the axes' scan (:func:`imu_model.log.scan.scan_log`), which holds the extremes.
     """
     if log.n_samples < MIN_ANALYSIS_SAMPLES:
         raise InsufficientDataError(
@@ -85,14 +89,18 @@ def check_representable(log: ImuLog) -> None:
         )
     low, high = REPRESENTABLE
     for axis in log.axes:
-        y = log.column(axis)
-        top = float(np.max(np.abs(y)))
+        if stats is not None:
+            lo_v, hi_v = stats[axis].min, stats[axis].max
+        else:
+            y = log.column(axis)
+            lo_v, hi_v = float(np.min(y)), float(np.max(y))
+        top = max(abs(lo_v), abs(hi_v))
         if top > high:
             raise InputError(
                 f"{axis} holds values up to {top:.3g}: beyond any sensor in SI units, and their"
                 " squares overflow float64; check the column and its unit"
             )
-        spread = float(np.max(y) - np.min(y))
+        spread = hi_v - lo_v
         if 0.0 < spread < low:
             raise InputError(
                 f"{axis} varies by {spread:.3g} only: below {low:g}, where squares of its"
@@ -113,12 +121,20 @@ def _noise_density(y: np.ndarray, rate: float) -> float:
     return float(np.std(np.diff(y)) / math.sqrt(2.0 * rate))
 
 
-def _gyro(log: ImuLog, unit: str) -> str | None:
+def _mean(log: ImuLog, axis: str, stats) -> float:
+    return stats[axis].mean if stats is not None else float(np.mean(log.column(axis)))
+
+
+def _gyro(log: ImuLog, unit: str, stats=None) -> str | None:
     axes = log.sensor_axes("gyro")
     if not axes:
         return None
-    bias = max(abs(float(np.mean(log.column(a)))) for a in axes)
-    noise = max(_noise_density(log.column(a), log.sample_rate_hz) for a in axes)
+    bias = max(abs(_mean(log, a, stats)) for a in axes)
+    if stats is not None:
+        # the scan's spread of first differences: var(diff) = 2 sigma^2 as in _noise_density
+        noise = max(stats[a].diff_std / math.sqrt(2.0 * log.sample_rate_hz) for a in axes)
+    else:
+        noise = max(_noise_density(log.column(a), log.sample_rate_hz) for a in axes)
     if bias <= GYRO_BIAS_MAX and noise <= GYRO_NOISE_MAX:
         return None
     here = GYRO_INPUT_UNITS.get(unit, 1.0)
@@ -147,11 +163,11 @@ def _gyro(log: ImuLog, unit: str) -> str | None:
     )
 
 
-def _accel(log: ImuLog, unit: str) -> str | None:
+def _accel(log: ImuLog, unit: str, stats=None) -> str | None:
     axes = log.sensor_axes("accel")
     if not axes:
         return None
-    means = np.array([float(np.mean(log.column(a))) for a in axes])
+    means = np.array([_mean(log, a, stats) for a in axes])
     here = ACCEL_INPUT_UNITS.get(unit, 1.0)
     if len(axes) == 3:
         level = float(np.linalg.norm(means))
@@ -185,15 +201,20 @@ def _accel(log: ImuLog, unit: str) -> str | None:
 
 
 def unit_suspicions(
-    log: ImuLog, *, gyro_unit: str = "rad/s", accel_unit: str = "m/s^2"
+    log: ImuLog,
+    *,
+    gyro_unit: str = "rad/s",
+    accel_unit: str = "m/s^2",
+    stats: Mapping[str, AxisStats] | None = None,
 ) -> list[str]:
     """Warnings for the sensors whose SI samples no unit at rest produces (module docstring).
 
     ``gyro_unit`` and ``accel_unit`` are the units the log was read in (the
     samples are already converted to SI); the warning names the unit that
-    makes the numbers plausible.
+    makes the numbers plausible.  ``stats``: the axes' scan
+    (:func:`imu_model.log.scan.scan_log`), which holds the means and difference spreads.
     """
     if log.n_samples < MIN_SAMPLES:
         return []
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a finding, not a crash
-        return [w for w in (_gyro(log, gyro_unit), _accel(log, accel_unit)) if w]
+        return [w for w in (_gyro(log, gyro_unit, stats), _accel(log, accel_unit, stats)) if w]
