@@ -264,14 +264,13 @@ def _top_distinct(parts: Iterable[np.ndarray], side: str, k: int) -> tuple[np.nd
 
 def _value_counts(parts: Iterable[np.ndarray]) -> np.ndarray:
     """The count of every distinct value over the chunks (memory: the distinct values)."""
-    vals = np.zeros(0)
-    cnts = np.zeros(0, np.int64)
+    vals, cnts = [], []
     for y in parts:
         v, c = np.unique(y, return_counts=True)
-        u, inv = np.unique(np.concatenate((vals, v)), return_inverse=True)
-        cnts = np.bincount(inv, weights=np.concatenate((cnts, c))).astype(np.int64)
-        vals = u
-    return cnts
+        vals.append(v)
+        cnts.append(c)
+    _, inv = np.unique(np.concatenate(vals), return_inverse=True)
+    return np.bincount(inv, weights=np.concatenate(cnts)).astype(np.int64)
 
 
 def _mask_runs(parts: Iterable[np.ndarray], value: float) -> tuple[int, int]:

@@ -1,0 +1,130 @@
+"""The one-pass scan behind the data checks (imu_model.log.scan), chunk by chunk and out of core."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from imu_model._scratch import Scratch
+from imu_model.exceptions import DataQualityWarning
+from imu_model.io.logs import read_log, write_log
+from imu_model.log import scan as scan_mod
+from imu_model.log.imu_log import ImuLog
+from imu_model.log.quality import find_saturation, find_stuck, saturation_of_scan, stuck_of_scan
+from imu_model.log.scan import equal_runs, scan_log
+from imu_model.pipeline import screen_log
+
+
+def _reference_runs(y):
+    """(start, length) of every run of equal values, the plain way (runs of one included)."""
+    change = np.flatnonzero(y[1:] != y[:-1]) + 1
+    starts = np.concatenate(([0], change))
+    return starts, np.diff(np.concatenate((starts, [y.size])))
+
+
+@pytest.mark.parametrize("chunk", [None, 1, 2, 3, 7, 64])
+def test_scan_in_chunks_gives_the_facts_of_the_whole_column(chunk):
+    """Quantized columns with few levels (long runs, extremes taken often) and a constant one:
+    runs, extreme counts, block means and spreads bit for bit, the value counts and the
+    difference spread as computed on the whole column."""
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        n = int(rng.integers(2, 300))
+        y = rng.integers(0, int(rng.integers(1, 6)), n).astype(float)
+        if rng.random() < 0.2:
+            y[:] = 2.5
+        table = np.column_stack([y, -3.0 * y])
+        kw = {"mean_block": 5, "std_block": 4, "saturation_min_count": 2, "neighbours": 3}
+        for j, st in enumerate(scan_log(table, run_floor=3, chunk=chunk, **kw)):
+            col = table[:, j]
+            s, ln = _reference_runs(col)
+            keep = ln >= 3
+            np.testing.assert_array_equal(st.run_starts, s[keep])
+            np.testing.assert_array_equal(st.run_lengths, ln[keep])
+            np.testing.assert_array_equal(st.run_values, col[s[keep]])
+            assert (st.n_at_max, st.n_at_min) == (
+                np.sum(col == col.max()),
+                np.sum(col == col.min()),
+            )
+            np.testing.assert_array_equal(st.block_means, col[: n // 5 * 5].reshape(-1, 5).mean(1))
+            np.testing.assert_array_equal(st.block_stds, col[: n // 4 * 4].reshape(-1, 4).std(1))
+            want = np.std(np.diff(col)) if n >= 3 else 0.0
+            assert st.diff_std == pytest.approx(want, rel=1e-9, abs=1e-12)
+            v, c = np.unique(col, return_counts=True)
+            if "high" in st.top:
+                np.testing.assert_array_equal(st.top["high"][0], v[-4:])
+                np.testing.assert_array_equal(st.top["high"][1], c[-4:])
+            if "low" in st.top:
+                np.testing.assert_array_equal(st.top["low"][1], c[:4])
+            if st.value_counts is not None:
+                np.testing.assert_array_equal(np.sort(st.value_counts), np.sort(c))
+
+
+def test_equal_runs_lists_runs_of_two_or_more():
+    y = np.array([1.0, 1.0, 2.0, 3.0, 3.0, 3.0, 4.0, 5.0, 5.0])
+    starts, lengths = equal_runs(y)
+    assert starts.tolist() == [0, 3, 7] and lengths.tolist() == [2, 3, 2]
+    starts, lengths = equal_runs(np.arange(5.0))
+    assert starts.size == 0 and lengths.size == 0
+
+
+def test_the_scan_findings_are_those_of_the_detectors_on_the_column():
+    """A quantized axis with a 3 s stuck stretch and a clipped rail: the scan's stuck and
+    saturation findings (in chunks of 1000) are the detectors' on the whole column."""
+    rng = np.random.default_rng(5)
+    n, rate = 50_000, 100.0
+    y = np.round(rng.normal(0.0, 8.0, n))  # 8 output steps of noise per sample
+    y[20_000:20_300] = y[20_000]
+    y = np.minimum(y, 20.0)  # a rail at 2.5 sigma: clipped in many runs
+    table = y[:, None]
+    kw = {"mean_block": 6000, "std_block": 1000, "saturation_min_count": 5, "neighbours": 3}
+    for chunk in (None, 1000):
+        (st,) = scan_log(table, run_floor=100, chunk=chunk, **kw)
+        assert stuck_of_scan(st, axis="gyro_x", sample_rate_hz=rate) == find_stuck(
+            y, axis="gyro_x", sample_rate_hz=rate
+        )
+        assert saturation_of_scan(st, axis="gyro_x") == find_saturation(y, axis="gyro_x")
+    found = find_stuck(y, axis="gyro_x", sample_rate_hz=rate)
+    assert found is not None and found.longest.start == 20_000 and found.longest.n_samples == 300
+    (sat,) = find_saturation(y, axis="gyro_x")
+    assert sat.side == "high" and sat.value == 20.0 and sat.n_at_limit == np.sum(y == 20.0)
+
+
+def _screened(log):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DataQualityWarning)
+        out = screen_log(log)
+    return out, [str(w.message) for w in caught if issubclass(w.category, DataQualityWarning)]
+
+
+def test_out_of_core_screening_finds_a_stuck_stretch_after_the_first_2_22_samples(
+    tmp_path, monkeypatch
+):
+    """An out-of-core log of 2^22 + 300 000 samples at 100 Hz with the axis stuck for 5 s at
+    t = 43 000 s (after sample 2^22): found, at its time, with the same warnings as the
+    in-memory screening of the same file (chunks of 2^18 rows cross many seams)."""
+    monkeypatch.setattr(scan_mod, "SCAN_CHUNK", 1 << 18)
+    rng = np.random.default_rng(22)
+    n, rate = (1 << 22) + 300_000, 100.0
+    g = rng.normal(0.0, 1e-3, n)
+    a0 = 4_300_000
+    assert a0 > 1 << 22
+    g[a0 : a0 + 500] = g[a0]
+    log = ImuLog(samples=g[:, None], axes=("gyro_x",), sample_rate_hz=rate)
+    path = tmp_path / "long.npz"
+    write_log(log, path)
+    mem, mem_warnings = _screened(read_log(path))
+    with Scratch(tmp_path) as s:
+        big = read_log(path, scratch=s)
+        assert big.metadata["out_of_core"] is True
+        out, got = _screened(big)
+    stuck = [w for w in got if "stuck" in w]
+    assert stuck == [
+        f"gyro_x stuck: {g[a0]:.6g} for 5 s from t = 4.3e+04 s (1 run, 0.0 % of the log):"
+        " under 1 % of the log, the axis is kept"
+    ]
+    assert got == mem_warnings
+    assert out.axes == ("gyro_x",) and not any("first" in note for note in out.notes)
+    assert mem.warnings == out.warnings
