@@ -128,3 +128,83 @@ def test_out_of_core_screening_finds_a_stuck_stretch_after_the_first_2_22_sample
     assert got == mem_warnings
     assert out.axes == ("gyro_x",) and not any("first" in note for note in out.notes)
     assert mem.warnings == out.warnings
+
+
+# ---- the time column, chunk by chunk ----------------------------------------------------------
+
+
+def _time_columns(rng):
+    """Seeded time columns: uniform, jittered, with gaps, backward steps and duplicates, and
+    rounded to 10 ms (many equal steps: the median's rank falls among ties)."""
+    for trial in range(150):
+        n = int(rng.integers(2, 3000))
+        kind = trial % 5
+        t = np.arange(n) * 0.01
+        if kind >= 1:
+            t = t + rng.normal(0, 1e-4, n) * (trial % 3)
+        if kind >= 2:
+            for _ in range(int(rng.integers(0, 5))):
+                t[int(rng.integers(1, n)) :] += rng.choice([0.05, -0.3, 0.02])
+        if kind == 3 and n > 10:
+            d = rng.integers(1, n, 5)
+            t[d] = t[d - 1]
+        if kind == 4:
+            t = np.round(t, 2)
+        yield t
+
+
+def test_timestamps_checked_in_chunks_give_the_same_report_bit_for_bit():
+    from imu_model.exceptions import InputError
+    from imu_model.log.timing import check_timestamps, split_plan
+
+    fields = ("backward", "duplicates", "gaps", "backward_steps_s", "gap_steps_s")
+    n_problems = 0
+    for t in _time_columns(np.random.default_rng(4)):
+        try:
+            ref = check_timestamps(t)
+        except InputError as exc:
+            for chunk in (2, 17):
+                with pytest.raises(InputError, match="median time step"):
+                    check_timestamps(t, chunk=chunk)
+            assert "median time step" in str(exc)
+            continue
+        n_problems += not ref.ok
+        for chunk in (2, 3, 17, 1000):
+            got = check_timestamps(t, chunk=chunk)
+            assert got.median_step_s == ref.median_step_s
+            for f in fields:
+                np.testing.assert_array_equal(getattr(got, f), getattr(ref, f))
+            if not ref.ok:
+                a, b = split_plan(ref), split_plan(got)
+                assert a.segments == b.segments and np.array_equal(a.keep, b.keep)
+    assert n_problems > 50  # the repairs were exercised
+
+
+def test_a_csv_with_gaps_and_duplicates_read_out_of_core_is_the_one_read_in_memory(
+    tmp_path, monkeypatch
+):
+    """Times checked and rows compacted in parts of 1000 rows: the same samples, times,
+    segments and notes as the in-memory reader."""
+    import imu_model.io.logs as logs
+
+    monkeypatch.setattr(logs, "_SCALE_BLOCK", 1000)
+    rng = np.random.default_rng(8)
+    n = 12_000
+    t = np.arange(n) * 0.01
+    t[5000:] += 0.5  # a gap of 50 samples
+    t[7001] = t[7000]  # a duplicated sample (then a step of 2: one more segment)
+    t[9000:] -= 0.2  # a backward step
+    g = rng.normal(0, 1e-3, n)
+    rows = zip(t.tolist(), g.tolist(), strict=True)
+    text = "time,gyro_x\n" + "".join(f"{a!r},{b!r}\n" for a, b in rows)
+    path = tmp_path / "gaps.csv"
+    path.write_text(text)
+    fmt = logs.LogFormat(gaps="split")
+    ref = read_log(path, fmt)
+    with Scratch(tmp_path) as s:
+        got = read_log(path, fmt, scratch=s)
+        assert got.segments == ref.segments and len(got.segments) == 4
+        assert got.n_samples == ref.n_samples == n - 1
+        np.testing.assert_array_equal(got.column("gyro_x"), ref.column("gyro_x"))
+        np.testing.assert_array_equal(got.time, ref.time)
+        assert got.notes == ref.notes and got.sample_rate_hz == ref.sample_rate_hz

@@ -127,7 +127,8 @@ def read_log(
             table = read_npz(fh, size, str(path), fmt, progress, scratch=scratch)
         else:
             table = read_text(fh, size, str(path), fmt, progress, gz=False, scratch=scratch)
-    log = _finish(table, str(path), p.name, fmt).window(fmt.skip_s, fmt.until_s)
+    log = _finish(table, str(path), p.name, fmt, streamed=scratch is not None)
+    log = log.window(fmt.skip_s, fmt.until_s)
     if scratch is not None:
         log = dataclasses.replace(log, metadata={**log.metadata, "out_of_core": True})
     for text in log.warnings:  # what the reader itself found (an incomplete last line)
@@ -238,6 +239,7 @@ def settle_time(
     source: str,
     column: str,
     unit_hint: str,
+    chunk: int | None = None,
 ) -> TimeSettlement:
     """The sample rate of a time column (given and checked, or derived from its median step) and
     the timestamp checks with their repair (``gaps="split"``) or refusal (``"error"``).
@@ -245,11 +247,12 @@ def settle_time(
     Shared by every reader with sample times (text and npz logs, bags, ULogs): ``locate`` turns
     sample indices into the places a user finds them (``"line 12"``, ``"message 12"``);
     ``column`` names the times in messages (``"the time column of 'x.csv'"``), ``unit_hint`` what
-    to check when a given rate disagrees.
+    to check when a given rate disagrees.  ``chunk``: check the times that many at a time (a
+    memory map of a log larger than memory; the same report in the memory of a chunk).
     """
     n = int(time.shape[0])
     try:
-        report = check_timestamps(time, gap_factor=GAP_FACTOR)
+        report = check_timestamps(time, gap_factor=GAP_FACTOR, chunk=chunk)
     except InputError as exc:
         raise LogFormatError(f"{source!r}: {exc}") from None
     med = report.median_step_s
@@ -304,7 +307,9 @@ def settle_time(
     )
 
 
-def _finish(table: Table, source: str, file_name: str, fmt: LogFormat) -> ImuLog:
+def _finish(
+    table: Table, source: str, file_name: str, fmt: LogFormat, *, streamed: bool = False
+) -> ImuLog:
     data, n = table.data, table.n
     row = {name: i for i, name in enumerate(table.names)}
     # Units at the edge: scale the source columns in place to SI.
@@ -342,14 +347,21 @@ def _finish(table: Table, source: str, file_name: str, fmt: LogFormat) -> ImuLog
             source=source,
             column=f"the time column of {source!r}",
             unit_hint=f"the unit of the time column (now {fmt.time_unit})",
+            chunk=_SCALE_BLOCK if streamed else None,
         )
         release(data[row["time"], :n])  # a scratch map's pages (the check reads them all)
         rate, rate_source, segments = timing.rate_hz, timing.rate_source, timing.segments
         notes += timing.notes
         if timing.keep is not None:
             n_kept = int(timing.keep.sum())
-            for i in range(data.shape[0]):  # compact in place, one column at a time
-                data[i, :n_kept] = data[i, :n][timing.keep]
+            for i in range(data.shape[0]):  # compact in place, one column and part at a time
+                w = 0
+                for a in range(0, n, _SCALE_BLOCK):
+                    b = min(a + _SCALE_BLOCK, n)
+                    part = data[i, a:b][timing.keep[a:b]]  # a copy: w <= a, safe to write
+                    data[i, w : w + part.size] = part
+                    release(data[i, a:b])
+                    w += part.size
             n = n_kept
     else:
         if given is None:

@@ -116,7 +116,9 @@ class SplitPlan:
     n_dropped: int
 
 
-def check_timestamps(time: ArrayLike, *, gap_factor: float = GAP_FACTOR) -> TimingReport:
+def check_timestamps(
+    time: ArrayLike, *, gap_factor: float = GAP_FACTOR, chunk: int | None = None
+) -> TimingReport:
     """Find backward steps, duplicated samples and gaps in a time column.
 
     Parameters
@@ -126,6 +128,10 @@ def check_timestamps(time: ArrayLike, *, gap_factor: float = GAP_FACTOR) -> Timi
     gap_factor : float
         A step longer than ``gap_factor`` times the median step is a gap;
         must be > 1.
+    chunk : int, optional
+        Read ``time`` this many samples at a time (a memory map of a log larger than
+        memory): the memory is then that of a chunk and of the problems found, not
+        17 bytes per sample; the report is the same, bit for bit (:func:`_streamed`).
 
     Returns
     -------
@@ -157,6 +163,8 @@ def check_timestamps(time: ArrayLike, *, gap_factor: float = GAP_FACTOR) -> Timi
             backward_steps_s=empty_f,
             gap_steps_s=empty_f,
         )
+    if chunk is not None:
+        return _streamed(time, gap_factor, max(int(chunk), 2))
     step = np.diff(t)
     if not np.isfinite(step).all():
         bad = int(np.flatnonzero(~np.isfinite(step))[0])
@@ -189,6 +197,114 @@ def check_timestamps(time: ArrayLike, *, gap_factor: float = GAP_FACTOR) -> Timi
     )
 
 
+def _chunk_steps(time, chunk: int):
+    """(k0, steps t[k0+1 ..] - t[k0 ..]) of consecutive chunks, each overlapping the previous
+    by one sample: the same floats as one ``np.diff`` of the whole column."""
+    n = int(time.shape[0])
+    for a in range(0, n - 1, chunk):
+        b = min(a + chunk + 1, n)
+        yield a, np.diff(np.asarray(time[a:b], dtype=np.float64))
+
+
+#: Steps sampled (evenly spaced) to bracket the median before the exact pass.
+_MEDIAN_SAMPLE = 1 << 16
+
+#: Half-width of the bracket around the median, in quantile: the rank of a sample quantile
+#: of s steps scatters by sqrt(0.25 / s) = 0.002 for s = 2^16; 5 of those either side.
+_MEDIAN_BRACKET = 0.01
+
+
+def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
+    """:func:`check_timestamps` in two passes over chunks of the column.
+
+    Pass 1: the finite check, the backward steps and duplicates (few), and an evenly spaced
+    sample of the steps whose quantiles 0.5 -+ ``_MEDIAN_BRACKET`` bracket the median.
+    Pass 2: the steps below, at and above the bracket counted, those inside kept (about
+    2 % of them), so that the median of all steps is found exactly by its rank; and the
+    candidate gaps (steps beyond ``gap_factor`` times the bracket's low end), filtered by the
+    median.  A bracket that misses the median (a column built to defeat the sample) is
+    widened to the whole range of the steps.
+    """
+    n = int(time.shape[0])
+    m = n - 1
+    backward, duplicates, sample = [], [], []
+    stride = max(1, m // _MEDIAN_SAMPLE)
+    lo_all, hi_all = np.inf, -np.inf
+    for k0, step in _chunk_steps(time, chunk):
+        bad = np.flatnonzero(~np.isfinite(step))
+        if bad.size:
+            i = k0 + int(bad[0])
+            raise InputError(
+                f"time must be finite; time[{i}:{i + 2}] = {np.asarray(time[i : i + 2]).tolist()}"
+            )
+        backward.append(k0 + np.flatnonzero(step < 0.0))
+        duplicates.append(k0 + np.flatnonzero(step == 0.0))
+        first = (-k0) % stride
+        sample.append(step[first::stride])
+        lo_all, hi_all = min(lo_all, float(step.min())), max(hi_all, float(step.max()))
+    back = np.concatenate(backward)
+    dups = np.concatenate(duplicates)
+    smp = np.sort(np.concatenate(sample))
+    r1, r2 = (m - 1) // 2, m // 2
+    q = (np.array([0.5 - _MEDIAN_BRACKET, 0.5 + _MEDIAN_BRACKET]) * (smp.size - 1)).round()
+    bounds = [(float(smp[int(q[0])]), float(smp[int(q[1])])), (lo_all, hi_all)]
+    for lo, hi in bounds:
+        below = at_lo = at_hi = 0
+        inside, cand = [], []
+        for k0, step in _chunk_steps(time, chunk):
+            below += int(np.count_nonzero(step < lo))
+            at_lo += int(np.count_nonzero(step == lo))
+            at_hi += int(np.count_nonzero(step == hi)) if hi != lo else 0
+            inside.append(step[(step > lo) & (step < hi)])
+            if lo > 0:  # a step beyond gap_factor * median is beyond gap_factor * lo
+                c = np.flatnonzero(step > gap_factor * lo)
+                cand.append((k0 + c, step[c]))
+        mid = np.concatenate(inside)
+        order = [(lo, at_lo), (None, mid.size), (hi, at_hi)]
+
+        def at_rank(r: int, order=order, below=below, mid=mid):
+            r -= below
+            if r < 0:
+                return None
+            for value, count in order:
+                if r < count:
+                    return value if value is not None else float(np.partition(mid, r)[r])
+                r -= count
+            return None
+
+        v1, v2 = at_rank(r1), at_rank(r2)
+        if v1 is not None and v2 is not None:
+            break
+    med = float(0.5 * (v1 + v2))
+    if not med > 0.0:
+        raise InputError(
+            f"the median time step is {med!r} s: most timestamps repeat or go backwards, "
+            "so no sample period can be derived from the time column"
+        )
+    if not lo > 0:  # no candidates kept: one more pass, with the median
+        cand = []
+        for k0, step in _chunk_steps(time, chunk):
+            c = np.flatnonzero(step > gap_factor * med)
+            cand.append((k0 + c, step[c]))
+    idx = np.concatenate([c[0] for c in cand] or [np.zeros(0, np.int64)])
+    steps = np.concatenate([c[1] for c in cand] or [np.zeros(0)])
+    is_gap = steps > gap_factor * med
+    gaps, gap_steps = idx[is_gap], steps[is_gap]
+    t = time
+    return TimingReport(
+        n_samples=n,
+        median_step_s=med,
+        gap_factor=gap_factor,
+        backward=readonly(back + 1),
+        duplicates=readonly(dups + 1),
+        gaps=readonly(gaps + 1),
+        backward_steps_s=readonly(
+            np.asarray(t[back + 1], dtype=np.float64) - np.asarray(t[back], dtype=np.float64)
+        ),
+        gap_steps_s=readonly(gap_steps),
+    )
+
+
 def split_plan(report: TimingReport) -> SplitPlan:
     """Rows to keep and contiguous segments for a log with timestamp problems.
 
@@ -213,10 +329,10 @@ def split_plan(report: TimingReport) -> SplitPlan:
     if breaks.size == 0:
         segments: tuple[tuple[int, int], ...] = ()
     else:
-        # Position of each break among the kept rows: kept rows before it.
-        kept_before = np.cumsum(keep) - keep  # kept rows strictly before index i
-        starts = kept_before[breaks]
-        edges = np.concatenate(([0], starts, [int(keep.sum())]))
+        # Position of each break among the kept rows: the rows before it less the duplicates
+        # before it (from the sorted duplicates, not a cumulative sum of 8 bytes per row).
+        starts = breaks - np.searchsorted(report.duplicates, breaks, side="left")
+        edges = np.concatenate(([0], starts, [n - report.duplicates.size]))
         segments = tuple(
             (int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a
         )
