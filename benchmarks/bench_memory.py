@@ -1,7 +1,8 @@
 """Benchmark: `imu-model analyze` on logs larger than memory (issue 11 part 2).
 
 Targets: peak RSS of ``imu-model analyze`` under 1.5 GB on a 24 h / 200 Hz /
-6-axis ``.npz`` and on a 72 h / 1 kHz one-axis ``.npz``, with the time per sample
+6-axis ``.npz``, on a 72 h / 1 kHz one-axis ``.npz`` and on a CSV of 2e7 rows
+with a time column (``--only`` picks one), with the time per sample
 no worse than 1.5x the in-memory engine's in the same run; the results equal to
 1e-12 relative.
 
@@ -55,6 +56,13 @@ RTOL = 1e-12
 LOGS = {
     "24 h, 200 Hz, 6 axes": {"hours": 24.0, "rate": 200.0, "axes": 6},
     "72 h, 1 kHz, 1 axis": {"hours": 72.0, "rate": 1000.0, "axes": 1},
+    # a text log with a time column: the reader checks the times chunk by chunk
+    "CSV, 2e7 rows with a time column, 100 Hz, 1 axis": {
+        "hours": 2e7 / 100.0 / 3600.0,
+        "rate": 100.0,
+        "axes": 1,
+        "suffix": ".csv",
+    },
 }
 
 
@@ -74,7 +82,9 @@ def write_big_log(path: Path, hours: float, rate: float, n_axes: int, seed: int)
         )
         samples[:, j] = simulate_rate(terms, n, rate, rng=rng)
         samples[:, j] += 9.81 if axis == "accel_z" else (1e-3 if gyro else 0.0)
-    log = ImuLog(samples=samples, axes=names, sample_rate_hz=rate, source=path.name)
+    # a .csv gets a time column (t = k / rate, as printed by repr)
+    time_s = np.arange(n) / rate if path.suffix == ".csv" else None
+    log = ImuLog(samples=samples, axes=names, sample_rate_hz=rate, time=time_s, source=path.name)
     write_log(log, path)
     return n
 
@@ -92,6 +102,31 @@ LAUNCH = (
     "from imu_model.cli import main\n"
     "sys.exit(main(sys.argv[2:]))\n"
 )
+
+
+#: Reads a log into a scratch folder and nothing else (the reader's own peak, VmHWM).
+READ = (
+    "import sys\n"
+    "from pathlib import Path\n"
+    "from imu_model._scratch import Scratch\n"
+    "from imu_model.io.logs import read_log\n"
+    "with Scratch(Path(sys.argv[2])) as s:\n"
+    "    log = read_log(sys.argv[3], scratch=s)\n"
+    "    with open('/proc/self/status') as a, open(sys.argv[1], 'w') as b:\n"
+    "        b.write(a.read())\n"
+)
+
+
+def reader_peak(path: Path, env: dict[str, str], work: Path) -> int:
+    """Peak RSS of reading ``path`` out of core in a child (the time checks included)."""
+    status_file = work / "status-read.txt"
+    subprocess.run(
+        [sys.executable, "-c", READ, str(status_file), str(work), str(path)], env=env, check=True
+    )
+    for line in status_file.read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return 0
 
 
 def run_child(args: list[str], env: dict[str, str], work: Path) -> dict:
@@ -237,7 +272,7 @@ def main() -> int:
                 )
             elif opts.scale != 1.0:
                 print(f"NOTE: {label}: scaled by --scale {opts.scale} to {hours:.3g} h")
-            log_path = work / f"log-{spec['axes']}axes.npz"
+            log_path = work / f"log-{spec['axes']}axes{spec.get('suffix', '.npz')}"
             t0 = time.perf_counter()
             # in a child: this process must not grow (the children's RSS is measured)
             subprocess.run(
@@ -256,7 +291,7 @@ def main() -> int:
             run_child.cpu_before = _children_cpu()
             print(
                 f"\n[{label}] {n} samples x {spec['axes']} axes,"
-                f" {log_path.stat().st_size / 1e9:.2f} GB .npz"
+                f" {log_path.stat().st_size / 1e9:.2f} GB {log_path.suffix}"
                 f" (written in {time.perf_counter() - t0:.0f} s)"
             )
             common = ["analyze", str(log_path), "--method", "overlapping,modified"]
@@ -306,6 +341,12 @@ def main() -> int:
                     f"  {name:28s} peak RSS {r['rss'] / 1e9:6.3f} GB   wall {r['wall']:7.1f} s"
                     f"   CPU {r['cpu']:7.1f} s   {1e9 * r['cpu'] / samples:6.1f} ns CPU/sample"
                     f"   {1e9 * r['wall'] / samples:6.1f} ns wall/sample"
+                )
+            if log_path.suffix == ".csv":
+                read = reader_peak(log_path, env, work)
+                print(
+                    f"  the reader alone (read_log out of core): peak RSS {read / 1e9:.3f} GB"
+                    f" ({read / n:.1f} bytes per row)"
                 )
             ok_rss = ooc["rss"] < RSS_LIMIT
             line = {"log": label, "samples": n, "rss_gb": ooc["rss"] / 1e9, "rss_ok": ok_rss}

@@ -252,7 +252,9 @@ def settle_time(
     """
     n = int(time.shape[0])
     try:
-        report = check_timestamps(time, gap_factor=GAP_FACTOR, chunk=chunk)
+        report = check_timestamps(
+            time, gap_factor=GAP_FACTOR, chunk=chunk, release=release if chunk else None
+        )
     except InputError as exc:
         raise LogFormatError(f"{source!r}: {exc}") from None
     med = report.median_step_s

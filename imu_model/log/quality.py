@@ -544,12 +544,12 @@ def _saturation(
     """The saturation test of each extreme: ``at_extreme[side]`` samples there; ``top(side)``
     the extreme distinct values and their counts, sorted (the extreme and the values inward);
     ``extreme_runs(value)`` (runs, longest run) of the samples at ``value``."""
-    from scipy.special import gammainc
-
     found = []
     for side in ("high", "low"):
         if at_extreme[side] < min_count:
             continue
+        from scipy.special import gammainc  # only for an extreme taken min_count times
+
         values, counts = top(side)
         i = -1 if side == "high" else 0
         inward = counts[:-1] if side == "high" else counts[1:]

@@ -26,6 +26,7 @@ be computed per segment and pooled, which keeps the estimate unbiased
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,7 +118,11 @@ class SplitPlan:
 
 
 def check_timestamps(
-    time: ArrayLike, *, gap_factor: float = GAP_FACTOR, chunk: int | None = None
+    time: ArrayLike,
+    *,
+    gap_factor: float = GAP_FACTOR,
+    chunk: int | None = None,
+    release: Callable[[np.ndarray], None] | None = None,
 ) -> TimingReport:
     """Find backward steps, duplicated samples and gaps in a time column.
 
@@ -132,6 +137,9 @@ def check_timestamps(
         Read ``time`` this many samples at a time (a memory map of a log larger than
         memory): the memory is then that of a chunk and of the problems found, not
         17 bytes per sample; the report is the same, bit for bit (:func:`_streamed`).
+    release : callable, optional
+        With ``chunk``: called on each part of ``time`` once read (to give back the pages
+        of a memory map, which would otherwise stay resident).
 
     Returns
     -------
@@ -164,7 +172,7 @@ def check_timestamps(
             gap_steps_s=empty_f,
         )
     if chunk is not None:
-        return _streamed(time, gap_factor, max(int(chunk), 2))
+        return _streamed(time, gap_factor, max(int(chunk), 2), release)
     step = np.diff(t)
     if not np.isfinite(step).all():
         bad = int(np.flatnonzero(~np.isfinite(step))[0])
@@ -197,13 +205,17 @@ def check_timestamps(
     )
 
 
-def _chunk_steps(time, chunk: int):
+def _chunk_steps(time, chunk: int, release=None):
     """(k0, steps t[k0+1 ..] - t[k0 ..]) of consecutive chunks, each overlapping the previous
     by one sample: the same floats as one ``np.diff`` of the whole column."""
     n = int(time.shape[0])
     for a in range(0, n - 1, chunk):
         b = min(a + chunk + 1, n)
-        yield a, np.diff(np.asarray(time[a:b], dtype=np.float64))
+        part = time[a:b]
+        step = np.diff(np.asarray(part, dtype=np.float64))
+        if release is not None:
+            release(part)
+        yield a, step
 
 
 #: Steps sampled (evenly spaced) to bracket the median before the exact pass.
@@ -214,7 +226,7 @@ _MEDIAN_SAMPLE = 1 << 16
 _MEDIAN_BRACKET = 0.01
 
 
-def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
+def _streamed(time, gap_factor: float, chunk: int, release=None) -> TimingReport:
     """:func:`check_timestamps` in two passes over chunks of the column.
 
     Pass 1: the finite check, the backward steps and duplicates (few), and an evenly spaced
@@ -230,7 +242,7 @@ def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
     backward, duplicates, sample = [], [], []
     stride = max(1, m // _MEDIAN_SAMPLE)
     lo_all, hi_all = np.inf, -np.inf
-    for k0, step in _chunk_steps(time, chunk):
+    for k0, step in _chunk_steps(time, chunk, release):
         bad = np.flatnonzero(~np.isfinite(step))
         if bad.size:
             i = k0 + int(bad[0])
@@ -240,7 +252,7 @@ def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
         backward.append(k0 + np.flatnonzero(step < 0.0))
         duplicates.append(k0 + np.flatnonzero(step == 0.0))
         first = (-k0) % stride
-        sample.append(step[first::stride])
+        sample.append(step[first::stride].copy())  # a copy: a view would keep the chunk
         lo_all, hi_all = min(lo_all, float(step.min())), max(hi_all, float(step.max()))
     back = np.concatenate(backward)
     dups = np.concatenate(duplicates)
@@ -251,7 +263,7 @@ def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
     for lo, hi in bounds:
         below = at_lo = at_hi = 0
         inside, cand = [], []
-        for k0, step in _chunk_steps(time, chunk):
+        for k0, step in _chunk_steps(time, chunk, release):
             below += int(np.count_nonzero(step < lo))
             at_lo += int(np.count_nonzero(step == lo))
             at_hi += int(np.count_nonzero(step == hi)) if hi != lo else 0
@@ -283,7 +295,7 @@ def _streamed(time, gap_factor: float, chunk: int) -> TimingReport:
         )
     if not lo > 0:  # no candidates kept: one more pass, with the median
         cand = []
-        for k0, step in _chunk_steps(time, chunk):
+        for k0, step in _chunk_steps(time, chunk, release):
             c = np.flatnonzero(step > gap_factor * med)
             cand.append((k0 + c, step[c]))
     idx = np.concatenate([c[0] for c in cand] or [np.zeros(0, np.int64)])
