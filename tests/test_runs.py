@@ -209,6 +209,57 @@ def test_run_consistency_needs_two_fitted_runs(runs):
         run_consistency([one, None])
 
 
+def test_a_chance_quantization_term_widens_the_white_noise_interval_to_the_truth():
+    """Seed [7, 54] of one truth (N = 1e-3, K = 1e-4, no Q): the fit keeps a Q at 2.48
+    standard errors, which pulls N down to 0.987 N0, outside N's interval in that model
+    (0.977-0.997 N0); dropping Q, the refit's interval reaches past the truth, and the
+    union is the reported one (Leeb & Poetscher 2005)."""
+    log = _run([7, 54])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = identify(curves_of(log, estimators=("overlapping",))).axes["gyro_x"]
+    assert c.quantization is not None
+    assert c.diagnostics["intervals_widened_for"] == {"quantization": pytest.approx(2.48, abs=0.01)}
+    lo, hi = (x / 1e-3 for x in c.noise_density.ci95)
+    assert c.noise_density.value / 1e-3 == pytest.approx(0.9869, abs=2e-4)
+    assert lo == pytest.approx(0.9772, abs=2e-4) and hi == pytest.approx(1.0028, abs=2e-4)
+    assert lo < 1.0 < hi
+    # the seeded triples of the README's run-to-run check: one clean fit is not widened
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = identify(curves_of(_run([0, 0]), estimators=("overlapping",))).axes["gyro_x"]
+    assert "intervals_widened_for" not in plain.diagnostics
+
+
+def _binomial_range(n: int, p: float, level: float = 1e-3) -> tuple[int, int]:
+    """Counts outside which a Binomial(n, p) count falls with probability below ``level``
+    (split between the tails)."""
+    from scipy.stats import binom
+
+    return int(binom.ppf(level / 2, n, p)), int(binom.isf(level / 2, n, p))
+
+
+@pytest.mark.slow
+def test_white_noise_intervals_cover_and_the_run_test_holds_its_false_alarm_rate():
+    """100 seeded triples of one truth (the README's figures): N's 95 % interval holds the
+    truth in a share of the 300 fits, and the family test raises alarms in a share of the
+    triples, each within the 99.9 % range of the binomial count at the nominal rate."""
+    alarms = inside = fits = 0
+    for t in range(100):
+        runs = [_run([t, r], source=f"run{r}.csv") for r in range(3)]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = per_run_coefficients(pool_runs(runs))
+        for c in res.coefficients:
+            lo, hi = c.axes["gyro_x"].noise_density.ci95
+            fits += 1
+            inside += lo <= 1e-3 <= hi
+        alarms += not res.consistency.consistent
+    lo_in, hi_in = _binomial_range(fits, 0.95)
+    assert lo_in <= inside <= hi_in, (inside, fits)
+    assert alarms <= _binomial_range(100, 0.05)[1], alarms
+
+
 def test_run_alpha_is_sidak_over_the_runs():
     assert run_alpha(0.01, 3) == pytest.approx(1 - 0.99 ** (1 / 3))
     assert 1 - (1 - run_alpha(0.05, 4)) ** 4 == pytest.approx(0.05)
