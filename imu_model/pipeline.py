@@ -347,7 +347,8 @@ def read_inputs(
                 " a recording cannot be pooled (give one topic, or analyse each run alone)"
             )
         inputs.append(src)
-    pooled = pool_runs([src.log for src in inputs])
+    # runs read into a scratch folder are joined there too (runs larger than memory)
+    pooled = pool_runs([src.log for src in inputs], scratch=options.get("scratch"))
     runs = [
         {**run_facts(src.log), **{k: v for k, v in src.facts.items() if k != "kind"}}
         for src in inputs

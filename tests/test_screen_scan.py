@@ -208,3 +208,48 @@ def test_a_csv_with_gaps_and_duplicates_read_out_of_core_is_the_one_read_in_memo
         np.testing.assert_array_equal(got.column("gyro_x"), ref.column("gyro_x"))
         np.testing.assert_array_equal(got.time, ref.time)
         assert got.notes == ref.notes and got.sample_rate_hz == ref.sample_rate_hz
+
+
+# ---- several runs out of core ------------------------------------------------------------------
+
+
+def test_runs_pooled_out_of_core_give_the_in_memory_analysis(cli, tmp_path):
+    """analyze RUN1 RUN2 --out-of-core always: each run read and screened in the scratch
+    folder, joined there, the bounded engine on the pool: the in-memory numbers to 1e-12, and
+    the scratch folder empty after."""
+    import json
+
+    from imu_model.sim.generators import NoiseTerms, simulate_log
+
+    paths = []
+    for i, n in enumerate((30_000, 21_000)):
+        log = simulate_log(
+            {"gyro_x": NoiseTerms(noise_density=1e-3, bias_random_walk=1e-4)},
+            sample_rate_hz=50.0,
+            n_samples=n,
+            rng=[31, i],
+            with_time=True,
+        )
+        paths.append(tmp_path / f"run{i + 1}.csv")
+        write_log(log, paths[-1])
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    docs = {}
+    for mode in ("never", "always"):
+        out = tmp_path / f"{mode}.json"
+        code, _, err = cli(
+            "analyze", *paths, "--out-of-core", mode, "--scratch-dir", scratch, "-o", out,
+            "--method", "overlapping,modified", "-q", "--table", "none",
+        )  # fmt: skip
+        assert code == 0, err
+        docs[mode] = json.loads(out.read_text())
+    assert list(scratch.iterdir()) == []
+    a, b = docs["never"]["axes"]["gyro_x"], docs["always"]["axes"]["gyro_x"]
+    for est in ("overlapping", "modified"):
+        for key in ("adev", "edf", "ci_low", "ci_high"):
+            np.testing.assert_allclose(
+                np.array(b[est][key], float), np.array(a[est][key], float), rtol=1e-12, atol=0
+            )
+        assert a[est]["n_terms"] == b[est]["n_terms"] and a[est]["tau_s"] == b[est]["tau_s"]
+    runs = docs["always"]["input"]["runs"]
+    assert [r["samples"] for r in runs] == [30_000, 21_000]

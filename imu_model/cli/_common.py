@@ -203,16 +203,12 @@ def scratch_for(args: argparse.Namespace, path):
     """The scratch folder an out-of-core read of ``path`` uses, or None (in memory).
 
     A context manager either way (``contextlib.nullcontext`` for None); the folder is
-    removed when it closes, on an error or Ctrl-C too.  Several runs (a list of more
-    than one path) are pooled in memory: None.
+    removed when it closes, on an error or Ctrl-C too.  Several runs (a list of paths)
+    are read into one folder and pooled there; ``auto`` judges their total.
     """
     import contextlib
 
-    if not isinstance(path, (str, os.PathLike)):
-        path = list(path)
-        if len(path) != 1:
-            return contextlib.nullcontext()
-        path = path[0]
+    paths = [path] if isinstance(path, (str, os.PathLike)) else list(path)
     mode = getattr(args, "out_of_core", "never")
     if mode == "never":
         return contextlib.nullcontext()
@@ -222,14 +218,15 @@ def scratch_for(args: argparse.Namespace, path):
         from ..io.logs import estimated_log_size
         from ..pipeline import stream_format
 
-        if stream_format(path) is not None:  # bags and ULogs are read in memory
+        if any(stream_format(p) is not None for p in paths):  # bags and ULogs: in memory
             return contextlib.nullcontext()
 
         try:
-            rows, cols = estimated_log_size(path)
+            sizes = [estimated_log_size(p) for p in paths]
         except OSError:
             return contextlib.nullcontext()  # the reader says what is wrong with the file
-        if in_memory_peak(rows, cols) <= memory_available() // 2:
+        rows = sum(r for r, _ in sizes)
+        if in_memory_peak(rows, max(c for _, c in sizes)) <= memory_available() // 2:
             return contextlib.nullcontext()
     from .._scratch import Scratch
 
@@ -239,7 +236,7 @@ def scratch_for(args: argparse.Namespace, path):
 def read_logs_from_args(args: argparse.Namespace, paths, progress=None, scratch=None):
     """One log, or several runs of one sensor pooled (:func:`imu_model.pipeline.read_inputs`).
 
-    ``scratch`` streams one log into that scratch folder (several runs are pooled in memory).
+    ``scratch`` streams the log, or each run and their pool, into that scratch folder.
     """
     from ..pipeline import read_inputs
 

@@ -114,13 +114,45 @@ def _check_runs(logs: Sequence[ImuLog]) -> None:
             )
 
 
-def pool_runs(logs: Sequence[ImuLog]) -> ImuLog:
+#: Rows copied at a time when runs are joined in a scratch file.
+_JOIN_ROWS = 1 << 20
+
+
+def _join(blocks: list[np.ndarray], scratch) -> np.ndarray:
+    """The blocks (n_i, k) one after the other: in memory, or in a scratch map of (k, n)
+    columns (returned as its (n, k) transpose, each column contiguous) filled in parts."""
+    if scratch is None:
+        return np.concatenate(blocks, axis=0)
+    from .._scratch import release
+
+    total = sum(b.shape[0] for b in blocks)
+    cols = scratch.columns(blocks[0].shape[1], total, "runs")
+    at = 0
+    for b in blocks:
+        for a in range(0, b.shape[0], _JOIN_ROWS):
+            part = b[a : a + _JOIN_ROWS]
+            dest = cols[:, at + a : at + a + part.shape[0]]
+            dest[...] = part.T
+            for j in range(part.shape[1]):  # per column: a run read out of core is columns too
+                release(part[:, j])
+                release(dest[j])
+        at += b.shape[0]
+    out = cols[:, :total].T
+    out.flags.writeable = False
+    return out
+
+
+def pool_runs(logs: Sequence[ImuLog], *, scratch=None) -> ImuLog:
     """Several runs of one sensor as one log whose segments are the runs.
 
     Parameters
     ----------
     logs : sequence of ImuLog
         The runs, each read and screened on its own; one run is returned as it is.
+    scratch : imu_model._scratch.Scratch, optional
+        Join the runs in a scratch file of this folder instead of memory (runs larger than
+        memory, read into it): copied a part at a time, each part's pages given back; the
+        pooled log is then marked ``metadata["out_of_core"]`` like a log read there.
 
     Returns
     -------
@@ -179,7 +211,9 @@ def pool_runs(logs: Sequence[ImuLog]) -> ImuLog:
                 f" tau = {(n // 2) * first.tau0:.4g} s; the longer taus come from the longer runs"
             )
     temps = [log.temperature for log in logs]
-    temperature = None if any(t is None for t in temps) else np.concatenate(temps)
+    temperature = (
+        None if any(t is None for t in temps) else _join([t[:, None] for t in temps], scratch)[:, 0]
+    )
     unusable: dict[str, str] = {}
     for i, log in enumerate(logs):
         for axis, why in (log.metadata.get("unusable_axes") or {}).items():
@@ -190,9 +224,11 @@ def pool_runs(logs: Sequence[ImuLog]) -> ImuLog:
     }
     if unusable:
         metadata["unusable_axes"] = unusable
+    if scratch is not None:
+        metadata["out_of_core"] = True
     names = [_file_name(log) for log in logs]
     return ImuLog(
-        samples=np.concatenate(blocks, axis=0),
+        samples=_join(blocks, scratch),
         axes=tuple(order),
         sample_rate_hz=first.sample_rate_hz,
         temperature=temperature,
