@@ -45,8 +45,8 @@ def _run(seed: int, *, n=N_RUN, rate=RATE, axes=("gyro_x",), terms=TRUTH, source
 
 @pytest.fixture(scope="module")
 def runs():
-    # Seeded with [0, r]: the first of 60 seeded triples of the run-to-run false-alarm check
-    # in the README (8 of the 60 raise one; the fit's N intervals are about 15 % narrow)
+    # Seeded with [0, r]: the first of the 300 seeded triples of the run-to-run false-alarm
+    # check in the README (22 of the 300 raise one)
     return [_run([0, r], source=f"run{100 + r}.csv") for r in range(3)]
 
 
