@@ -58,7 +58,7 @@ import numpy as np
 
 from ..exceptions import ConfigError, InputError
 from .imu_log import ImuLog
-from .scan import AxisStats, equal_runs
+from .scan import AxisStats, scan_log
 
 __all__ = [
     "STUCK_ALPHA",
@@ -305,14 +305,6 @@ def finding_from_dict(d: Mapping[str, Any]) -> Finding:
     raise ConfigError(f"unknown quality finding kind {d.get('kind')!r}")
 
 
-def _runs(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(start, length) of every run of equal consecutive values of ``y``."""
-    change = np.flatnonzero(y[1:] != y[:-1]) + 1
-    starts = np.concatenate(([0], change))
-    lengths = np.diff(np.concatenate((starts, [y.size])))
-    return starts, lengths
-
-
 def _column(y: Any, name: str) -> np.ndarray:
     a = np.asarray(y, dtype=np.float64)
     if a.ndim != 1 or a.size < 2:
@@ -354,17 +346,14 @@ def find_stuck(
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
     if not (math.isfinite(min_run_s) and min_run_s >= 0):
         raise InputError(f"min_run_s must be >= 0; got {min_run_s!r}", param="min_run_s")
-    starts, lengths = equal_runs(y)
-    return _stuck(
-        n=y.size,
-        starts=starts,
-        lengths=lengths,
-        values=lambda idx: y[starts[idx]],
-        counts=lambda: np.unique(y, return_counts=True)[1],
-        axis=axis,
-        sample_rate_hz=sample_rate_hz,
-        alpha=alpha,
-        min_run_s=min_run_s,
+    floor = max(2, math.ceil(min_run_s * sample_rate_hz))
+    # the scan of the data checks, for the runs only (no blocks, no saturation pass)
+    (st,) = scan_log(
+        y[:, None], run_floor=floor, mean_block=y.size + 1, std_block=0,
+        saturation_min_count=y.size + 1, neighbours=1,
+    )  # fmt: skip
+    return stuck_of_scan(
+        st, axis=axis, sample_rate_hz=sample_rate_hz, alpha=alpha, min_run_s=min_run_s
     )
 
 
@@ -383,33 +372,15 @@ def stuck_of_scan(
             f"min_run_s must be at least the scan's shortest run ({st.run_floor} samples)",
             param="min_run_s",
         )
-    return _stuck(
-        n=st.n,
-        starts=st.run_starts,
-        lengths=st.run_lengths,
-        values=lambda idx: st.run_values[idx],
-        counts=lambda: st.value_counts,
-        axis=axis,
-        sample_rate_hz=sample_rate_hz,
-        alpha=alpha,
-        min_run_s=min_run_s,
-    )
-
-
-def _stuck(
-    *, n, starts, lengths, values, counts, axis, sample_rate_hz, alpha, min_run_s
-) -> StuckAxis | None:
-    """The stuck test on the runs of at least two equal samples (start, length) of an axis of
-    ``n`` samples; ``values(idx)`` the runs' values, ``counts()`` every distinct value's count
-    (asked for only when a run lasts ``min_run_s``)."""
+    n, starts, lengths = st.n, st.run_starts, st.run_lengths
     floor = max(2, math.ceil(min_run_s * sample_rate_hz))
     long_enough = lengths >= floor
     if not long_enough.any():
         return None
-    counts = counts()
+    counts = st.value_counts
     if counts.size == 1:
         # one value throughout: no noise at all, whatever its distribution would allow
-        run = StuckRun(start=0, stop=n, value=float(values(np.array([0]))[0]))
+        run = StuckRun(start=0, stop=n, value=float(st.run_values[0]))
         return StuckAxis(
             axis=axis,
             runs=(run,),
@@ -439,7 +410,7 @@ def _stuck(
     longest = np.array(
         sorted(idx[np.argsort(-lengths[idx], kind="stable")[:MAX_RUNS_LISTED]]), dtype=np.int64
     )
-    vals = values(longest)
+    vals = st.run_values[longest]
     runs = tuple(
         StuckRun(start=int(starts[i]), stop=int(starts[i] + lengths[i]), value=float(v))
         for i, v in zip(longest, vals, strict=True)
@@ -474,43 +445,12 @@ def find_saturation(
         )
     if not (0 < alpha < 1):
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
-    lo, hi = float(np.min(y)), float(np.max(y))
-    if not hi > lo:
-        return ()  # a constant axis is stuck, not saturated
-    uniq: list = []
-
-    def top(side: str) -> tuple[np.ndarray, np.ndarray]:
-        # the distinct values and their counts, sorted once and only for an extreme taken
-        # min_count times or more (a noisy float axis takes each extreme once)
-        if not uniq:
-            uniq.append(np.unique(y, return_counts=True))
-        v, c = uniq[0]
-        return (
-            (v[-neighbours - 1 :], c[-neighbours - 1 :])
-            if side == "high"
-            else (
-                v[: neighbours + 1],
-                c[: neighbours + 1],
-            )
-        )
-
-    def extreme_runs(value: float) -> tuple[int, int]:
-        at = y == value
-        starts, lengths = _runs(at)
-        run_lengths = lengths[at[starts]]
-        return int(run_lengths.size), int(run_lengths.max())
-
-    counts = {"high": int(np.count_nonzero(y == hi)), "low": int(np.count_nonzero(y == lo))}
-    return _saturation(
-        n=y.size,
-        at_extreme=counts,
-        top=top,
-        extreme_runs=extreme_runs,
-        axis=axis,
-        min_count=min_count,
-        min_runs=min_runs,
-        alpha=alpha,
-    )
+    # the scan of the data checks, for the extremes only (no blocks, no runs kept)
+    (st,) = scan_log(
+        y[:, None], run_floor=y.size + 1, mean_block=y.size + 1, std_block=0,
+        saturation_min_count=min_count, neighbours=neighbours,
+    )  # fmt: skip
+    return saturation_of_scan(st, axis=axis, min_count=min_count, min_runs=min_runs, alpha=alpha)
 
 
 def saturation_of_scan(
@@ -524,42 +464,22 @@ def saturation_of_scan(
     """:func:`find_saturation` from a scan of the axis (:func:`imu_model.log.scan.scan_log`, run
     with ``saturation_min_count`` at most ``min_count``)."""
     if not st.max > st.min:
-        return ()
-    value = {"high": st.max, "low": st.min}
-    return _saturation(
-        n=st.n,
-        at_extreme={"high": st.n_at_max, "low": st.n_at_min},
-        top=lambda side: st.top[side],
-        extreme_runs=lambda v: st.extreme_runs["high" if v == value["high"] else "low"],
-        axis=axis,
-        min_count=min_count,
-        min_runs=min_runs,
-        alpha=alpha,
-    )
-
-
-def _saturation(
-    *, n, at_extreme, top, extreme_runs, axis, min_count, min_runs, alpha
-) -> tuple[SaturatedAxis, ...]:
-    """The saturation test of each extreme: ``at_extreme[side]`` samples there; ``top(side)``
-    the extreme distinct values and their counts, sorted (the extreme and the values inward);
-    ``extreme_runs(value)`` (runs, longest run) of the samples at ``value``."""
+        return ()  # a constant axis is stuck, not saturated
     found = []
-    for side in ("high", "low"):
-        if at_extreme[side] < min_count:
+    for side, n_at in (("high", st.n_at_max), ("low", st.n_at_min)):
+        if n_at < min_count:
             continue
         from scipy.special import gammainc  # only for an extreme taken min_count times
 
-        values, counts = top(side)
-        i = -1 if side == "high" else 0
+        values, counts = st.top[side]  # the extreme distinct values, sorted, with counts
+        value = float(values[-1] if side == "high" else values[0])
         inward = counts[:-1] if side == "high" else counts[1:]
-        value, n_at = float(values[i]), int(counts[i])
         lam = float(np.mean(inward))
         # P(Poisson(lam) >= n) is the regularized lower incomplete gamma function P(n, lam)
         p = float(gammainc(n_at, lam))
         if p >= alpha:
             continue
-        n_runs, longest = extreme_runs(value)
+        n_runs, longest = st.extreme_runs[side]
         if n_runs < min_runs:
             continue
         found.append(
@@ -567,12 +487,12 @@ def _saturation(
                 axis=axis,
                 side=side,
                 value=value,
-                n_at_limit=n_at,
-                n_runs=n_runs,
-                longest_run=longest,
+                n_at_limit=int(n_at),
+                n_runs=int(n_runs),
+                longest_run=int(longest),
                 neighbour_mean=lam,
                 p_value=p,
-                n_samples=int(n),
+                n_samples=int(st.n),
             )
         )
     return tuple(found)

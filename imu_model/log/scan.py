@@ -145,6 +145,12 @@ class AxisScan:
         y = np.asarray(y, dtype=np.float64)
         if y.size == 0:
             return
+        # values beyond what float64 can square are a finding of check_representable, which
+        # reads the extremes of this scan: its sums may overflow meanwhile
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._add(y)
+
+    def _add(self, y: np.ndarray) -> None:
         lo, hi = float(y.min()), float(y.max())
         if lo < self.lo:
             self.lo, self.n_lo = lo, 0
@@ -211,7 +217,9 @@ class AxisScan:
             self.open_run = None
         n = self.seen
         m = n - 1
-        dvar = self.d_sq / m - (self.d_sum / m) ** 2 if m >= 2 else 0.0
+        mean_d = self.d_sum / m if m >= 2 else 0.0
+        # a product, not ** 2: a float ** that overflows raises, a product gives inf
+        dvar = self.d_sq / m - mean_d * mean_d if m >= 2 else 0.0
         runs = sorted(self.runs)
         return AxisStats(
             n=n,
