@@ -347,7 +347,8 @@ def read_inputs(
                 " a recording cannot be pooled (give one topic, or analyse each run alone)"
             )
         inputs.append(src)
-    pooled = pool_runs([src.log for src in inputs])
+    # runs read into a scratch folder are joined there too (runs larger than memory)
+    pooled = pool_runs([src.log for src in inputs], scratch=options.get("scratch"))
     runs = [
         {**run_facts(src.log), **{k: v for k, v in src.facts.items() if k != "kind"}}
         for src in inputs
@@ -367,131 +368,9 @@ def screen_log(log: ImuLog, log_format=None) -> ImuLog:
     Reading a file does not judge it (:func:`imu_model.io.read_log`); every command
     that analyses one does, through here.
     """
-    if log.metadata.get("out_of_core"):
-        return _screen_head(log, log_format)
-    return _screen(log, log_format)
+    from .log.screen import screen
 
-
-#: Samples per axis the data checks of a log analysed out of core look at (its start: 5.8 h
-#: at 200 Hz, 1.2 h at 1 kHz), copied into memory (32 MB per axis).
-SCREEN_SAMPLES = 1 << 22
-
-
-def _screen_head(log: ImuLog, log_format) -> ImuLog:
-    """:func:`screen_log` of a log larger than memory: the checks on its first
-    :data:`SCREEN_SAMPLES` samples (copied into memory), their findings on the whole log."""
-    import dataclasses
-
-    import numpy as np
-
-    from ._scratch import release
-
-    k = SCREEN_SAMPLES
-    part = log.samples[:k]
-    head = ImuLog(
-        samples=np.array(part),
-        axes=log.axes,
-        sample_rate_hz=log.sample_rate_hz,
-        time=None if log.time is None else np.array(log.time[:k]),
-        segments=tuple((a, min(b, k)) for a, b in log.segments if a < k),
-        source=log.source,
-        rate_source=log.rate_source,
-        metadata={},
-    )
-    for j in range(part.shape[1]):
-        release(part[:, j])
-    screened = _screen(head, log_format)
-    notes = ()
-    if log.n_samples > k:
-        notes = (
-            "out of core: the data checks (units, the start, stuck and saturated axes) looked at"
-            f" the first {k} samples ({k / log.sample_rate_hz / 3600:.3g} h) of the log",
-        )
-    out = log.with_findings(notes=notes, warnings=screened.warnings)
-    dropped = screened.metadata.get("unusable_axes")
-    if dropped:
-        keep = [a for a in log.axes if a not in dropped]
-        cols = [log.axes.index(a) for a in keep]
-        step = cols[1] - cols[0] if len(cols) > 1 else 1
-        if cols == list(range(cols[0], cols[-1] + 1, step)):
-            samples = log.samples[:, cols[0] : cols[-1] + 1 : step]
-        else:
-            samples = log.samples[:, cols]
-        out = dataclasses.replace(
-            out,
-            samples=samples,
-            axes=tuple(keep),
-            metadata={**out.metadata, "unusable_axes": dropped},
-        )
-    return out
-
-
-def _screen(log: ImuLog, log_format) -> ImuLog:
-    import warnings
-
-    from .exceptions import DataQualityWarning
-    from .log.drift import start_drift
-    from .log.sanity import check_representable, unit_suspicions
-
-    check_representable(log)
-    gyro_unit = getattr(log_format, "gyro_unit", "rad/s")
-    accel_unit = getattr(log_format, "accel_unit", "m/s^2")
-    found = unit_suspicions(log, gyro_unit=gyro_unit, accel_unit=accel_unit)
-    if not found:  # with wrong units the start's drift is the least of the problems
-        drift = start_drift(log)
-        if drift is not None:
-            found.append(drift.text(already_skipped_s=getattr(log_format, "skip_s", 0.0)))
-    for text in found:
-        warnings.warn(text, DataQualityWarning, stacklevel=2)
-    return _leave_out_unusable_axes(log.with_findings(warnings=tuple(found)))
-
-
-#: Share of an axis's samples stuck or clipped above which the axis is left out: below it, the
-#: samples without noise lower an Allan variance by about that share, inside its scatter.
-UNUSABLE_FRACTION = 0.01
-
-
-def _leave_out_unusable_axes(log: ImuLog) -> ImuLog:
-    """Stuck and saturated axes (:mod:`imu_model.log.quality`): named, and left out when they
-    cover :data:`UNUSABLE_FRACTION` of the log (``log.metadata["unusable_axes"]`` says why)."""
-    import dataclasses
-    import warnings
-
-    from .exceptions import DataQualityWarning
-    from .log.quality import find_saturation, find_stuck
-
-    drop: dict[str, str] = {}
-    kept: list[str] = []
-    for axis in log.axes:
-        y = log.column(axis)
-        found = [find_stuck(y, axis=axis, sample_rate_hz=log.sample_rate_hz)]
-        found += list(find_saturation(y, axis=axis))
-        found = [f for f in found if f is not None]
-        if not found:
-            continue
-        text = "; ".join(f.text() for f in found)
-        if max(f.fraction for f in found) >= UNUSABLE_FRACTION:
-            drop[axis] = text
-        else:
-            kept.append(f"{text}: under {100 * UNUSABLE_FRACTION:g} % of the log, the axis is kept")
-    for text in kept:
-        warnings.warn(text, DataQualityWarning, stacklevel=3)
-    log = log.with_findings(warnings=tuple(kept))
-    if not drop:
-        return log
-    if len(drop) == len(log.axes):
-        raise InputError(
-            "no usable axis in the log: " + "; ".join(drop.values()) + " (a dead or clipped"
-            " sensor, or a log of the wrong columns)"
-        )
-    text = (
-        "; ".join(drop.values())
-        + f": {', '.join(drop)} left out (its data are no sensor noise); the other axes are"
-        " analysed"
-    )
-    warnings.warn(text, DataQualityWarning, stacklevel=3)
-    out = log.without_axes(list(drop), warning=text)
-    return dataclasses.replace(out, metadata={**out.metadata, "unusable_axes": drop})
+    return screen(log, log_format)
 
 
 def _read_stream_input(
