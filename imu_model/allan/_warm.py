@@ -26,7 +26,7 @@ __all__ = ["prepare_kernels"]
 def _load(estimators: tuple[str, ...]) -> None:
     import numpy as np
 
-    from . import _kernels, _lanes, edf  # noqa: F401 - edf: scipy.special for the intervals
+    from . import _kernels, _lanes
 
     # the types of the real calls (estimators.phase, _sums, noise_id.alphas_from_phase):
     # a read-only C-contiguous rate column, a writable phase, an aligned lane copy, int64 ms
@@ -44,6 +44,8 @@ def _load(estimators: tuple[str, ...]) -> None:
         _lanes.overlapping_sums_lanes(x, ms)
     if "standard" in estimators:
         _kernels.standard_sums(x, ms)
+    # last, as the sums may already run: scipy.special, for the intervals
+    from . import edf  # noqa: F401
 
 
 def _run(estimators: tuple[str, ...]) -> None:

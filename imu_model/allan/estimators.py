@@ -45,7 +45,7 @@ import numpy as np
 
 from .. import __version__
 from .._threads import may_split, workers
-from ..defaults import DEFAULT_TAUS
+from ..defaults import DEFAULT_TAUS, ONE_SIGMA_CI
 from ..exceptions import InputError
 from ..log.imu_log import ImuLog
 from ..names import ESTIMATORS
@@ -59,7 +59,6 @@ from ._lanes import (
     overlapping_sums_lanes,
 )
 from .curves import AllanCurve, AllanCurves
-from .edf import ONE_SIGMA_CI, chi2_bounds, greenhall_edf
 from .grid import STOP_RATIO, averaging_factors, m_limit
 from .noise_id import alphas_from_phase, lower_isolated_peaks
 
@@ -252,6 +251,8 @@ def _segment_edf(alpha, ms, seg_lengths, estimator) -> np.ndarray:
     counted (a log cut into 34,000 segments of 5 to 7 samples takes 3 evaluations,
     not 34,000: issue 17's sawtooth time column).
     """
+    from .edf import greenhall_edf  # (scipy.special: loaded beside the sums, see _warm)
+
     edf = np.zeros(ms.shape[0])
     for length, count in sorted(Counter(int(x) for x in seg_lengths).items()):
         ok = ms <= m_limit(length, estimator)
@@ -436,6 +437,8 @@ def _in_memory(log, axis, all_ms, est, segs, longest):
 
 
 def _axis_curves(axis, res, alpha_all, all_ms, grid, est, lengths, tau0, ci):
+    from .edf import chi2_bounds
+
     # an isolated rise of the noise type is an artefact for a rate sensor (a tone read as
     # white angle noise), which would make the interval far too narrow
     alpha_all = lower_isolated_peaks(alpha_all)
