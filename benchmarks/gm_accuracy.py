@@ -83,12 +83,20 @@ def adev_worst(fit, truth: NoiseTerms) -> float:
 
 
 def run_one(
-    tc: float, length: float, seed: int, visibility: float, estimator: str, auto: bool = False
+    tc: float,
+    length: float,
+    seed: int,
+    visibility: float,
+    estimator: str,
+    auto: bool = False,
+    curve_only: bool = False,
 ) -> dict:
     sigma = gm_sigma(tc, visibility)
     truth = NoiseTerms(noise_density=N_WHITE, gauss_markov=((sigma, tc),))
     log = simulate_log({"gyro_x": truth}, sample_rate_hz=RATE_HZ, duration_s=length * tc, rng=seed)
-    curve = allan_curves(log, estimators=(estimator,)).get("gyro_x", estimator)
+    curves = allan_curves(log, estimators=(estimator,))
+    curve = curves.get("gyro_x", estimator)
+    blocks = None if curve_only else curves.blocks.get("gyro_x")
     t0 = time.perf_counter()
     rec: dict = {
         "tc": tc,
@@ -100,7 +108,7 @@ def run_one(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            fit = fit_curve(curve, gauss_markov=1)
+            fit = fit_curve(curve, gauss_markov=1, blocks=blocks)
         except Exception as exc:  # a benchmark records failures instead of stopping
             rec.update(error=f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)
             return rec
@@ -121,7 +129,7 @@ def run_one(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
-                fa = fit_curve(curve, gauss_markov="auto")
+                fa = fit_curve(curve, gauss_markov="auto", blocks=blocks)
                 ca = fa.coefficients
             except Exception as exc:
                 rec["auto_error"] = f"{type(exc).__name__}: {exc}"

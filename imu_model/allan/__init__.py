@@ -11,6 +11,8 @@ from .._lazy import lazy_exports
 _EXPORTS = {
     "AllanCurve": ".curves",
     "AllanCurves": ".curves",
+    "BlockMeans": ".blocks",
+    "block_means": ".blocks",
     "TimeBase": ".curves",
     "ANALYSIS_SCHEMA": ".curves",
     "ONE_SIGMA_CI": ".edf",

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from .._arrays import FloatArray, readonly
 from ..exceptions import ConfigError, InputError
 from ..names import AXES, ESTIMATORS, SENSORS, rate_unit, sensor_of
+from .blocks import BlockMeans
 
 __all__ = ["AllanCurve", "AllanCurves", "ANALYSIS_SCHEMA", "TimeBase"]
 
@@ -250,6 +251,10 @@ class AllanCurves:
         ``{sensor: TimeBase}`` when the gyro and accel triads were sampled apart
         (:meth:`combine`); empty when every axis has ``sample_rate_hz``.  Each
         curve's ``tau0`` is that of its own triad.
+    blocks : dict
+        ``{axis: BlockMeans}``, the means of the rate over up to ``MAX_BLOCKS`` blocks
+        (:mod:`imu_model.allan.blocks`), for the likelihood of the bias model; empty for
+        curves read from a table or from an analysis file written without them.
     """
 
     sample_rate_hz: float
@@ -259,6 +264,7 @@ class AllanCurves:
     segments: tuple[tuple[int, int], ...] = ()
     info: dict[str, Any] = field(default_factory=dict)
     time_bases: dict[str, TimeBase] = field(default_factory=dict)
+    blocks: dict[str, BlockMeans] = field(default_factory=dict)
 
     @property
     def tau0(self) -> float:
@@ -289,7 +295,9 @@ class AllanCurves:
             raise InputError("parts must hold at least one AllanCurves", param="parts")
         bases: dict[str, TimeBase] = {}
         curves: dict[str, dict[str, AllanCurve]] = {}
+        blocks: dict[str, BlockMeans] = {}
         for part in parts:
+            blocks.update(part.blocks)
             sensors = {sensor_of(a) for a in part.curves}
             if len(sensors) != 1 or part.time_bases:
                 raise InputError(
@@ -326,6 +334,7 @@ class AllanCurves:
             segments=first.segments,
             info=info,
             time_bases={s: bases[s] for s in SENSORS if s in bases},
+            blocks={a: blocks[a] for a in AXES if a in blocks},
         )
 
     @property
@@ -351,6 +360,8 @@ class AllanCurves:
             block: dict[str, Any] = {"unit": rate_unit(axis)}
             for est, curve in per.items():
                 block[est] = curve.to_dict()
+            if axis in self.blocks:
+                block["block_means"] = self.blocks[axis].to_dict()
             axes[axis] = block
         doc = {
             "schema": ANALYSIS_SCHEMA,
@@ -385,6 +396,7 @@ class AllanCurves:
             raise ConfigError(f"analysis file lacks a valid {exc} field") from None
         bases = _time_bases(d.get("sensors"))
         curves: dict[str, dict[str, AllanCurve]] = {}
+        blocks: dict[str, BlockMeans] = {}
         for axis, block in axes_in.items():
             if axis not in AXES:
                 raise ConfigError(f"analysis file has unknown axis {axis!r}")
@@ -395,6 +407,8 @@ class AllanCurves:
                 for est in ESTIMATORS
                 if est in block
             }
+            if isinstance(block.get("block_means"), Mapping):
+                blocks[axis] = BlockMeans.from_dict(axis, tau0, block["block_means"])
         info = {
             k: v
             for k, v in d.items()
@@ -410,6 +424,7 @@ class AllanCurves:
             segments=segs,
             info=info,
             time_bases=bases,
+            blocks=blocks,
         )
 
 

@@ -59,6 +59,7 @@ from ._lanes import (
     modified_sums_lanes,
     overlapping_sums_lanes,
 )
+from .blocks import BlockMeans, block_means
 from .curves import AllanCurve, AllanCurves
 from .edf import ONE_SIGMA_CI, chi2_bounds, greenhall_edf
 from .noise_id import alphas_from_phase, lower_isolated_peaks
@@ -457,6 +458,7 @@ def allan_curves(
     }
     all_ms = np.unique(np.concatenate(list(grid.values())))
     curves: dict[str, dict[str, AllanCurve]] = {}
+    blocks: dict[str, BlockMeans] = {}
     n_axes = len(log.axes)
     if out_of_core is None:
         out_of_core = wants_out_of_core(log)
@@ -490,6 +492,9 @@ def allan_curves(
             curves[axis] = _axis_curves(
                 axis, res, alpha_all, all_ms, grid, est, lengths, log.tau0, ci
             )
+            # the block means for the likelihood of the bias model (one more read of the
+            # column, chunked, so a memory-mapped log stays out of memory)
+            blocks[axis] = block_means(log.column(axis), segs, tau0=log.tau0, axis=axis)
     finally:
         if scratch is not None:
             scratch.close()
@@ -512,6 +517,7 @@ def allan_curves(
         ci=float(ci),
         segments=segs,
         info=info,
+        blocks=blocks,
     )
 
 

@@ -71,6 +71,7 @@ from typing import Any
 
 import numpy as np
 
+from ..allan.blocks import BlockMeans
 from ..allan.curves import AllanCurve, AllanCurves
 from ..exceptions import DataQualityWarning, InputError
 from ..names import TERMS, term_unit
@@ -84,6 +85,7 @@ from .bias_model import (
     tc_profile_interval,
 )
 from .checks import filter_check
+from .spectral import spectral_fit
 from .coefficients import (
     Z_KEEP,
     AxisCoefficients,
@@ -113,6 +115,9 @@ __all__ = ["identify", "fit_curve", "CurveFit", "METHODS", "BIAS_MODELS"]
 
 #: Identification methods.
 METHODS = ("fit", "slope")
+
+#: The bias terms the block-means likelihood chooses between (white noise always beside them).
+SPECTRAL_TERMS = ("bias_instability", "gauss_markov", "bias_random_walk")
 
 #: Most Gauss-Markov terms one fit takes (each adds two parameters to the curve's few decades).
 MAX_GAUSS_MARKOV = 3
@@ -163,6 +168,7 @@ def fit_curve(
     max_tau: float | None = None,
     terms: tuple[str, ...] = TERMS,
     check_filter: bool = True,
+    blocks: BlockMeans | None = None,
 ) -> CurveFit:
     """Fit one AVAR/MVAR curve by the procedure in the module docstring.
 
@@ -189,6 +195,13 @@ def fit_curve(
         and ``min_tau`` is not given, warn (DataQualityWarning), and fit from the tau
         where a first-order filter explaining the deficit biases the curve by under
         1 %; the warning and ``fit.min_tau_auto_s`` record it.
+    blocks : BlockMeans, optional
+        The axis's block means (``AllanCurves.blocks``).  With ``gauss_markov`` 1 or
+        "auto" the bias model and the GM's sigma and Tc (profile-likelihood intervals) then
+        come from their Whittle likelihood (:mod:`imu_model.identify.spectral`, nearly
+        efficient; the Allan curve's longest taus hold few EDF), and the curve fit gives the
+        other terms with that GM held fixed.  Without them (a curve table, an old analysis
+        file, fewer than ``MIN_BLOCKS``) the curve fit decides as described above.
 
     Returns
     -------
@@ -248,13 +261,25 @@ def fit_curve(
                 msg += "; too few taus beyond it to refit, so N may be biased low"
             warn.append(msg)
             warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
-    if choose:
+    spec = None
+    if blocks is not None and n_gm == 1:
+        spec = spectral_fit(
+            blocks,
+            candidates=tuple(t for t in SPECTRAL_TERMS if t == "gauss_markov" or t in terms),
+            force_gm=not choose,
+            random_walk="bias_random_walk" in terms,
+        )
+    if spec is not None:
+        sel = _spectral_selection(prob, spec, active, null)
+        bias = (spec.model, spec.reason) if choose else None
+    elif choose:
         sel = auto_selection(prob, active, null, random_walk="bias_random_walk" in terms)
+        bias = bias_model(prob, sel)
     else:
         sel = fit_problem(prob, active, null, n_gm)
         if sel.tcs and "bias_random_walk" in terms:
             sel = random_walk_rule(prob, sel, active, null, conservative=False)
-    bias = bias_model(prob, sel) if choose else None
+        bias = None
     if prob.fallback:
         msg = (
             "the covariance of the Allan estimates was not positive definite (a numerical failure"
@@ -293,18 +318,45 @@ def fit_curve(
         )
         warn.append(msg)
         warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
-    return _finish(prob, sel, gauss_markov, warn, auto, bias)
+    return _finish(prob, sel, gauss_markov, warn, auto, bias, spec)
+
+
+def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> Selected:
+    """The curve fit of the terms besides the bias model the block-means likelihood chose:
+    its GM held fixed (subtracted, its scatter in the covariance), B and K candidates only
+    when that model has them."""
+    null = dict(null)
+    if "gauss_markov" in spec.terms:
+        prob.fix_gm(spec.values["gm_sigma2"], spec.values["gm_tc"])
+    elif spec.gm_null:
+        null["gauss_markov[0]"] = spec.gm_null
+    keep = []
+    for t in active:
+        if t in ("bias_instability", "bias_random_walk") and t not in spec.terms:
+            null[t] = (
+                f"not in the bias model the likelihood of the block means chose ({spec.model};"
+                " the reason is fit.bias_model_reason)"
+            )
+            continue
+        keep.append(t)
+    return fit_problem(prob, keep, null, 0)
 
 
 def _finish(
-    prob: Problem, sel: Selected, gm_requested, warn: list[str], auto_min_tau, bias=None
+    prob: Problem,
+    sel: Selected,
+    gm_requested,
+    warn: list[str],
+    auto_min_tau,
+    bias=None,
+    spec=None,
 ) -> CurveFit:
     curve = prob.curve
     axis = curve.axis
     active, tcs, th, chol, chi2 = sel.active, sel.tcs, sel.th, sel.chol, sel.chi2
     names = active + [f"gm{i}" for i in range(len(tcs))]
     x = prob.design(active, tcs)
-    model = x @ th if names else np.zeros(prob.y.size)
+    model = (x @ th if names else np.zeros(prob.y.size)) + prob.offset
     dof = max(prob.y.size - len(names) - len(tcs), 1)
     inflate = max(1.0, chi2 / dof)
     cov_th = scaled_inverse(information_matrix(x, chol)) * inflate if names else np.zeros((0, 0))
@@ -313,7 +365,9 @@ def _finish(
         joint = joint_covariance(prob, active, tcs, th, chol, inflate)
         cov_th = joint[: len(names), : len(names)]
     parts = {n: x[:, i] * th[i] for i, n in enumerate(names)}
-    ranges = tau_ranges(prob.tau, parts, model) if names else {}
+    if prob.fixed_gm is not None:
+        parts[f"gm{len(tcs)}"] = prob.offset
+    ranges = tau_ranges(prob.tau, parts, model) if parts else {}
     est: dict[str, Estimate] = {}
     for i, t in enumerate(active):
         lo, hi = chi2_interval(float(th[i]), float(cov_th[i, i]))
@@ -354,7 +408,22 @@ def _finish(
                     ),
                 )
             )
-    j = int(np.argmin(prob.y))
+    if prob.fixed_gm is not None:
+        # the GM of the block-means likelihood, with its profile-likelihood intervals
+        sd, tc = prob.fixed_gm
+        r = ranges[f"gm{len(tcs)}"]
+        gms.append(
+            GaussMarkovEstimate(
+                sigma=Estimate(
+                    value=sd,
+                    ci95=spec.sigma_ci,
+                    unit=term_unit(axis, "bias_instability"),
+                    tau_range=r,
+                ),
+                tc=Estimate(value=tc, ci95=spec.tc_ci, unit="s", tau_range=r),
+            )
+        )
+    j = int(np.argmin(prob.data))
     tmin = float(prob.tau[j]) if 0 < j < prob.y.size - 1 else None
     diag: dict[str, Any] = {
         "method": "fit",
@@ -401,6 +470,14 @@ def _finish(
         )
     if bias is not None:
         diag["bias_model"], diag["bias_model_reason"] = bias
+    if spec is not None:
+        diag["bias_likelihood"] = {
+            "method": "Whittle likelihood of the block means (debiased, Sykulski et al. 2019)",
+            "model": spec.model,
+            "blocks": int(spec.blocks),
+            "block_s": float(spec.block_s),
+            "criterion_minus_best": dict(spec.criteria),
+        }
     coeffs = AxisCoefficients(
         axis=axis,
         gauss_markov=tuple(gms),
@@ -417,7 +494,7 @@ def _finish(
     return CurveFit(
         coefficients=coeffs,
         tau=prob.tau,
-        data=prob.y,
+        data=prob.data,
         model=model,
         components=parts,
         theta=theta,
@@ -504,7 +581,11 @@ def identify(
             out[axis] = slope_coefficients(curve, min_tau=min_tau, max_tau=max_tau)
         else:
             out[axis] = fit_curve(
-                curve, gauss_markov=gauss_markov, min_tau=min_tau, max_tau=max_tau
+                curve,
+                gauss_markov=gauss_markov,
+                min_tau=min_tau,
+                max_tau=max_tau,
+                blocks=curves.blocks.get(axis),
             ).coefficients
     if progress is not None:
         progress("identify", 1.0)

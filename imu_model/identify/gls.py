@@ -261,6 +261,19 @@ class Problem:
         #: Relative std of the model's own error on the variance at every tau (Paule-Mandel,
         #: see model_error_fit); 0 while the model describes the curve.
         self.model_error = 0.0
+        #: The measured curve; ``y`` is it less the curve of a GM fixed from outside the fit.
+        self.data = self.y
+        #: (sigma, Tc) of a Gauss-Markov term identified from the block means
+        #: (:mod:`~imu_model.identify.spectral`) and held fixed, or None.
+        self.fixed_gm: tuple[float, float] | None = None
+        self.offset = np.zeros(self.y.size)
+
+    def fix_gm(self, sigma2: float, tc: float) -> None:
+        """Hold a GM term fixed: its curve is subtracted from the data, its scatter is in the
+        covariance of the estimates."""
+        self.fixed_gm = (math.sqrt(sigma2), tc)
+        self.offset = sigma2 * self.gm_basis(tc)
+        self.y = self.data - self.offset
 
     def gm_basis(self, tc: float) -> np.ndarray:
         return gauss_markov_curve(self.estimator, tau0=self.tau0, m=self.m, tc=tc)
@@ -276,6 +289,9 @@ class Problem:
             for v, tc in zip(th[len(terms) :], tcs, strict=True)
             if v > 0
         )
+        if self.fixed_gm is not None:
+            sd, tc = self.fixed_gm
+            gm = gm + ((sd, math.exp(round(math.log(tc) / _TC_GRID) * _TC_GRID)),)
         return NoiseTerms(gauss_markov=gm, **kw)
 
     def covariance(self, terms, tcs, th) -> np.ndarray:
@@ -291,7 +307,7 @@ class Problem:
 
     def factor(self, terms, tcs, th) -> np.ndarray:
         """Cholesky factor of the weights: full covariance (GLS) or its diagonal only."""
-        if not np.any(th > 0):
+        if not np.any(th > 0) and self.fixed_gm is None:
             return np.diag(np.sqrt(self.var0))
         c = self.covariance(terms, tcs, th)
         if self.weighting == "diagonal" or self.fallback:
@@ -299,7 +315,7 @@ class Problem:
             if self.model_error > 0:
                 # a model error of relative size eps at every tau adds (eps * model)^2 to the
                 # variance of each estimate (Paule & Mandel 1982, J. Res. NBS 87(5))
-                d = d + (self.model_error * (self.design(terms, tcs) @ th)) ** 2
+                d = d + (self.model_error * (self.design(terms, tcs) @ th + self.offset)) ** 2
             return np.diag(np.sqrt(np.clip(d, 1e-300, None)))
         try:
             return _chol(c)
@@ -674,12 +690,12 @@ def sampling_chi2(prob: Problem, sel: Selected) -> float:
 def residuals(prob: Problem, sel: Selected) -> tuple[np.ndarray, np.ndarray]:
     """(ln(measured / fitted), sampling std of ln(measured)) at each fitted tau, on the variance."""
     x = prob.design(sel.active, sel.tcs)
-    model = x @ sel.th
+    model = x @ sel.th + prob.offset
     if not (sel.active or sel.tcs) or not np.all(model > 0):
         return np.full(prob.y.size, np.nan), np.full(prob.y.size, np.nan)
     sd = np.sqrt(np.diag(prob.covariance(sel.active, sel.tcs, sel.th))) / model
     with np.errstate(divide="ignore"):
-        return np.log(prob.y / model), sd
+        return np.log(prob.data / model), sd
 
 
 def curve_deviation(prob: Problem, sel: Selected) -> dict:

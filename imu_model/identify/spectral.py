@@ -1,0 +1,512 @@
+"""The bias model and its Gauss-Markov term from the Whittle likelihood of block means.
+
+docs/theory.md §5.5.  The rate's means over blocks of length b (:class:`BlockMeans`) are
+differenced once: an offset and a linear rate ramp then only touch frequency zero, which
+is left out, and a rate random walk becomes stationary.  The periodogram I_j of the
+differences at the Fourier frequencies nu_j = j / n (cycles per block) has, for Gaussian
+data, the expectation f(nu_j) and is close to independent exponential variates, so
+
+    -ln L = sum_j [ ln f(nu_j) + I_j / f(nu_j) ]          (Whittle 1953)
+
+is the log likelihood up to a constant, nearly as efficient as the exact one.  f is exact
+for each term of the model (two-sided IEEE 952 spectra S(f) averaged over a block, aliased,
+times the differencing gain D = 4 sin^2(pi nu)):
+
+* white rate noise N:  D N^2 / b;
+* flicker B:           D B^2 sin^2(pi nu) / (2 pi^3) [zeta(3, nu) + zeta(3, 1 - nu)]
+  (S = B^2 / (2 pi |f|) times sinc^2, summed over the aliases with the Hurwitz zeta);
+* rate random walk K:  K^2 b (2 + cos 2 pi nu) / 3  (the differences are an MA(1):
+  variance 2 K^2 b / 3, lag-one covariance K^2 b / 6);
+* a first-order Gauss-Markov term (sigma, Tc), a = b / Tc, phi = exp(-a):
+  D sigma^2 [g0 + 2 c (cos w - phi) / (1 - 2 phi cos w + phi^2)], w = 2 pi nu,
+  g0 = 2 (a - 1 + e^-a) / a^2, c = (1 - phi)^2 / a^2 (the block means of an
+  Ornstein-Uhlenbeck process are an ARMA(1,1)).
+
+Only nu <= ``NU_MAX`` is used: the upper half of the band adds nothing about the bias and
+holds what a sensor's output filter, quantization or white angle noise leaves in the
+block means.
+
+The bias model is chosen among white noise plus any of {B, GM, K} by the smallest
+2 (-ln L) + penalty, the penalty of a term being the likelihood-ratio threshold the
+whole-curve fit uses for it (``Z_KEEP``^2 for B and K, ``Z_GM_AUTO``^2 for the two
+parameters of a GM).  A GM whose Tc the likelihood does not bound from above (its
+Tc -> infinity limit, a random walk with K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in
+2 ln L) is modelled as that random walk.  sigma and Tc get profile-likelihood 95 %
+intervals (2 ln L within chi2_1(0.95) of its maximum, the other parameters refitted).
+
+For a noise-free, continuously observed GM of length T the Cramer-Rao bound on 1/Tc gives
+a relative sd of Tc of at least sqrt(2 Tc / T); this estimator is close to it (README,
+benchmarks/gm_accuracy.py).
+
+Internal to :mod:`imu_model.identify` (used by :mod:`~imu_model.identify.fit`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+import scipy.optimize
+import scipy.special
+
+from ..allan.blocks import BlockMeans
+from ..stats import chi2_quantile
+from .bias_model import RANDOM_WALK_WORDS, Z_GM_AUTO
+from .coefficients import Z_KEEP
+
+__all__ = ["SpectralFit", "spectral_fit", "MIN_BLOCKS", "NU_MAX"]
+
+#: Fewest block means (over all segments) the likelihood is used with.
+MIN_BLOCKS = 512
+
+#: A segment shorter than this many block means is left out of the likelihood.
+_MIN_SEGMENT = 64
+
+#: Highest frequency used, cycles per block (see the module docstring).
+NU_MAX = 0.25
+
+#: Penalty in 2 ln L of each optional term of the bias model (its likelihood-ratio threshold).
+PENALTY = {"bias_instability": Z_KEEP**2, "bias_random_walk": Z_KEEP**2, "gauss_markov": Z_GM_AUTO**2}
+
+#: 2 ln L a GM must beat its random-walk limit by for its Tc to count as bounded: the one-sided
+#: 5 % test of a parameter on its boundary (1/Tc = 0), chi2_1(0.90) (Self & Liang 1987).
+RW_RISE = float(chi2_quantile(0.90, 1))
+
+#: Rise of 2 ln L that bounds a 95 % profile-likelihood interval.
+CHI2_95 = float(chi2_quantile(0.95, 1))
+
+#: Correlation times sought: from this many blocks to this multiple of the longest segment.
+_TC_LOW_BLOCKS, _TC_HIGH_LENGTHS = 2.0, 10.0
+
+#: Log-Tc grid of the profile, points per decade.
+_TC_PER_DECADE = 8
+
+#: Lower bound of a log coefficient relative to its scale (a term at zero sits there).
+_LOG_FLOOR = -40.0
+
+_OPTIONAL = ("bias_instability", "gauss_markov", "bias_random_walk")
+_SYMBOL = {"bias_instability": "B", "gauss_markov": "GM", "bias_random_walk": "K"}
+
+
+@dataclass
+class SpectralFit:
+    """Result of :func:`spectral_fit`.
+
+    Attributes
+    ----------
+    model : str
+        One of ``imu_model.identify.bias_model.BIAS_MODELS``.
+    terms : tuple of str
+        The bias terms of the chosen model (``bias_instability``, ``gauss_markov``,
+        ``bias_random_walk``), white noise always implied.
+    values : dict
+        Squared coefficients of the chosen model (``noise_density``, ``bias_instability``,
+        ``bias_random_walk``: squared IEEE 952 coefficients; ``gm_sigma2`` and ``gm_tc``).
+    sigma_ci, tc_ci : (float, float) or None
+        95 % profile-likelihood intervals of the GM's sigma and Tc.
+    reason : str
+        Why this model, in words.
+    criteria : dict
+        2 (-ln L) + penalty of every candidate model, by its label.
+    gm_null : str or None
+        Why a GM is not in the model (None when it is).
+    blocks, block_s : int, float
+        Block means used and their length, s.
+    """
+
+    model: str
+    terms: tuple[str, ...]
+    values: dict[str, float]
+    reason: str
+    criteria: dict[str, float]
+    blocks: int
+    block_s: float
+    sigma_ci: tuple[float, float] | None = None
+    tc_ci: tuple[float, float] | None = None
+    gm_null: str | None = None
+    extra: dict = field(default_factory=dict)
+
+
+class _Periodogram:
+    """Periodogram of the block means of every usable segment, with the expected periodogram
+    of each term: the expectation of the finite-length periodogram, leakage included, not
+    the spectrum (the debiased Whittle likelihood, Sykulski et al. 2019, Biometrika 106(2)).
+    The block means are not differenced (that would bury the low frequencies, where a GM
+    lives, under the end effect of the white noise); the random walk and the flicker floor
+    enter through the exact expected periodogram of a cumulated stationary series."""
+
+    def __init__(self, blocks: BlockMeans):
+        b = blocks.block_s
+        self.b = b
+        self.segs = []  # (n, j kept)
+        ii = []
+        self.length = 0.0
+        for s in blocks.segments:
+            if s.size < _MIN_SEGMENT:
+                continue
+            n = s.size
+            spec = np.abs(np.fft.rfft(s - s.mean())) ** 2 / n
+            j = np.arange(1, n // 2 + (n % 2))  # no zero frequency, no Nyquist
+            j = j[j / n <= NU_MAX]
+            self.segs.append((n, j))
+            ii.append(spec[j])
+            self.length = max(self.length, n * b)
+        self.i = np.concatenate(ii) if ii else np.zeros(0)
+        self.base = {"noise_density": [], "bias_instability": [], "bias_random_walk": []}
+        for n, j in self.segs:
+            self.base["noise_density"].append(np.full(j.size, 1.0 / b))
+            r = np.zeros(n)
+            r[0], r[1] = 2.0 * b / 3.0, b / 6.0
+            self.base["bias_random_walk"].append(_expected_cumulated(r, n, j))
+            self.base["bias_instability"].append(_expected_cumulated(_flicker_acov(n), n, j))
+        self.base = {k: np.concatenate(v) if v else np.zeros(0) for k, v in self.base.items()}
+        self.mean_i = float(np.mean(self.i)) if self.i.size else 0.0
+        self._gm_cache: dict[float, np.ndarray] = {}
+
+    def gm(self, tc: float) -> np.ndarray:
+        """Expected periodogram of the block means of a unit-variance GM."""
+        got = self._gm_cache.get(tc)
+        if got is not None:
+            return got
+        a = self.b / tc
+        one_phi = -math.expm1(-a)
+        # a - 1 + e^-a by its series where the difference loses digits
+        am1 = a * a / 2.0 - a**3 / 6.0 + a**4 / 24.0 if a < 1e-3 else a + math.expm1(-a)
+        out = []
+        for n, j in self.segs:
+            # autocovariance of the block means: g0 at lag 0, c phi^(h-1) beyond
+            h = np.arange(n, dtype=float)
+            acov = (one_phi / a) ** 2 * np.exp(-a * np.maximum(h - 1.0, 0.0))
+            acov[0] = 2.0 * am1 / (a * a)
+            out.append(_expected(acov, n, j))
+        v = np.concatenate(out)
+        if len(self._gm_cache) > 256:
+            self._gm_cache.clear()
+        self._gm_cache[tc] = v
+        return v
+
+
+def _expected(acov: np.ndarray, n: int, j: np.ndarray) -> np.ndarray:
+    """E I_j = sum_{|h|<n} (1 - |h|/n) acov(h) cos(2 pi j h / n) of a series of length n."""
+    a = acov * (1.0 - np.arange(n) / n)
+    return 2.0 * np.fft.rfft(a).real[j] - a[0]
+
+
+def _expected_cumulated(gd: np.ndarray, n: int, j: np.ndarray) -> np.ndarray:
+    """E I_j of Y_k = Y_0 + sum_{i<=k} d_i (k < n) for stationary increments d with the
+    autocovariance ``gd``: with z = exp(-2 pi i j / n) the DFT is sum_i d_i (z^i - 1)/(1 - z)
+    (Y_0 drops out at j != 0), so n |1 - z|^2 E I_j = A - 2 Re B + C with
+    A = sum_{i,l} g(i-l) z^(i-l), B = sum_i z^i sum_l g(i-l), C = sum_{i,l} g(i-l)."""
+    m = n - 1
+    g = gd[:m]
+    h = np.arange(m)
+    wa = (m - h) * g
+    a = 2.0 * np.fft.fft(wa, n).real[j] - wa[0]
+    c = 2.0 * wa.sum() - wa[0]
+    p = np.cumsum(g)
+    i = np.arange(1, m + 1)
+    gi = np.zeros(n)
+    gi[1:] = p[i - 1] + p[m - i] - g[0]
+    bb = np.fft.fft(gi).real[j]
+    z2 = 4.0 * np.sin(np.pi * j / n) ** 2
+    return (a - 2.0 * bb + c) / (n * z2)
+
+
+def _flicker_acov(n: int) -> np.ndarray:
+    """Autocovariance of the differenced block means of flicker (B = 1), lags 0..n-1, from its
+    spectrum D sin^2(pi nu) [zeta(3, nu) + zeta(3, 1 - nu)] / (2 pi^3) on a fine grid."""
+    m = max(8 * n, 1 << 16)
+    nu = np.arange(1, m // 2 + 1) / m
+    s2 = np.sin(np.pi * nu) ** 2
+    f = 4.0 * s2 * s2 * (scipy.special.zeta(3.0, nu) + scipy.special.zeta(3.0, 1.0 - nu))
+    f /= 2.0 * np.pi**3
+    full = np.concatenate([[0.0], f, f[-2 if m % 2 == 0 else -1 :: -1]])[:m]
+    return np.fft.ifft(full).real[:n]
+
+
+def _nll(f: np.ndarray, i: np.ndarray) -> float:
+    return float(np.sum(np.log(f) + i / f))
+
+
+class _Model:
+    """Whittle likelihood of white noise plus a set of bias terms, GM Tc given or profiled."""
+
+    def __init__(self, pg: _Periodogram, terms: tuple[str, ...]):
+        self.pg = pg
+        self.lin = ["noise_density"] + [t for t in terms if t != "gauss_markov"]
+        self.has_gm = "gauss_markov" in terms
+        names = self.lin + (["gm_sigma2"] if self.has_gm else [])
+        self.names = names
+        # each basis scaled to the data's mean periodogram, so the log coefficients start at O(1)
+        self.scale = {}
+        for t in self.lin:
+            self.scale[t] = pg.mean_i / max(float(np.mean(pg.base[t])), 1e-300)
+
+    def design(self, tc: float | None) -> np.ndarray:
+        cols = [self.pg.base[t] * self.scale[t] for t in self.lin]
+        if self.has_gm:
+            g = self.pg.gm(tc)
+            cols.append(g * (self.pg.mean_i / max(float(np.mean(g)), 1e-300)))
+        return np.column_stack(cols)
+
+    def fit_linear(self, tc: float | None, u0: np.ndarray | None = None, fixed=None):
+        """Minimise -ln L over the log coefficients at a given Tc; ``fixed`` = (index, log c)."""
+        x = self.design(tc)
+        i = self.pg.i
+        k = x.shape[1]
+        u = np.full(k, math.log(1.0 / k)) if u0 is None else np.array(u0, dtype=float)
+        free = np.ones(k, dtype=bool)
+        if fixed is not None:
+            free[fixed[0]] = False
+            u[fixed[0]] = fixed[1]
+
+        def fun(v):
+            uu = u.copy()
+            uu[free] = v
+            c = np.exp(uu)
+            f = x @ c
+            w = 1.0 / f - i / f**2
+            return _nll(f, i), (c * (x.T @ w))[free]
+
+        res = scipy.optimize.minimize(
+            fun,
+            u[free],
+            jac=True,
+            method="L-BFGS-B",
+            bounds=[(_LOG_FLOOR, 30.0)] * int(free.sum()),
+            options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-9},
+        )
+        u[free] = res.x
+        return float(res.fun), u
+
+    def unscale(self, u: np.ndarray, tc: float | None) -> dict[str, float]:
+        c = np.exp(u)
+        out = {t: float(c[k] * self.scale[t]) for k, t in enumerate(self.lin)}
+        if self.has_gm:
+            g = self.pg.gm(tc)
+            out["gm_sigma2"] = float(c[-1] * self.pg.mean_i / max(float(np.mean(g)), 1e-300))
+            out["gm_tc"] = float(tc)
+        return out
+
+    def tc_grid(self) -> np.ndarray:
+        lo = _TC_LOW_BLOCKS * self.pg.b
+        hi = _TC_HIGH_LENGTHS * self.pg.length
+        n = max(int(math.ceil(_TC_PER_DECADE * math.log10(hi / lo))), 2) + 1
+        return np.geomspace(lo, hi, n)
+
+    def fit(self):
+        """(-ln L, log coefficients, Tc) at the maximum likelihood."""
+        if not self.has_gm:
+            v, u = self.fit_linear(None)
+            return v, u, None
+        grid = self.tc_grid()
+        vals, us = [], []
+        u = None
+        for tc in grid:
+            v, u = self.fit_linear(float(tc), u)
+            vals.append(v)
+            us.append(u)
+        self.profile = (np.log(grid), np.array(vals))
+        k = int(np.argmin(vals))
+        lo, hi = math.log(grid[max(k - 1, 0)]), math.log(grid[min(k + 1, grid.size - 1)])
+        cache = {}
+
+        def prof(lt):
+            v, uu = self.fit_linear(math.exp(lt), us[k])
+            cache[lt] = uu
+            return v
+
+        res = scipy.optimize.minimize_scalar(
+            prof, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4}
+        )
+        if res.fun <= vals[k]:
+            return float(res.fun), cache[res.x], math.exp(res.x)
+        return float(vals[k]), us[k], float(grid[k])
+
+
+def _label(terms) -> str:
+    has_gm = "gauss_markov" in terms
+    has_b = "bias_instability" in terms
+    if has_gm:
+        return "flicker+gauss-markov" if has_b else "gauss-markov"
+    if has_b:
+        return "flicker"
+    return "random-walk" if "bias_random_walk" in terms else "white"
+
+
+def _words(terms) -> str:
+    return "N" + "".join(f" + {_SYMBOL[t]}" for t in _OPTIONAL if t in terms)
+
+
+def _tc_interval(pg: _Periodogram, m: _Model, nll0: float, tc: float) -> tuple[float, float]:
+    """Where the profile of -ln L over Tc rises by CHI2_95 / 2 (ends of the search if not)."""
+    lt, vals = m.profile
+    level = nll0 + CHI2_95 / 2.0
+    l0 = math.log(tc)
+
+    def f(x):
+        return m.fit_linear(math.exp(x))[0] - level
+
+    ends = []
+    for side in (-1, 1):
+        sel = (lt < l0) if side < 0 else (lt > l0)
+        idx = np.flatnonzero(sel)
+        order = idx[::-1] if side < 0 else idx
+        end = lt[order[-1]] if order.size else l0
+        prev = l0
+        for j in order:
+            if vals[j] > level:
+                try:
+                    end = scipy.optimize.brentq(f, min(prev, lt[j]), max(prev, lt[j]), xtol=1e-3)
+                except ValueError:
+                    end = lt[j]
+                break
+            prev = lt[j]
+        ends.append(math.exp(end))
+    return ends[0], ends[1]
+
+
+def _sigma_interval(m: _Model, nll0: float, u0: np.ndarray, tc0: float) -> tuple[float, float]:
+    """Profile-likelihood interval of sigma^2: -ln L minimised over Tc and the other
+    coefficients at each fixed sigma^2, where it rises by CHI2_95 / 2."""
+    level = nll0 + CHI2_95 / 2.0
+    k = len(m.names) - 1
+    g0 = m.pg.gm(tc0)
+    s0 = m.pg.mean_i / max(float(np.mean(g0)), 1e-300)
+    sig2_0 = math.exp(u0[k]) * s0
+
+    def prof(log_s2):
+        # at fixed sigma^2 the scaled GM coefficient depends on Tc through the basis scale
+        def over_tc(lt):
+            tc = math.exp(lt)
+            g = m.pg.gm(tc)
+            sc = m.pg.mean_i / max(float(np.mean(g)), 1e-300)
+            return m.fit_linear(tc, u0, fixed=(k, log_s2 - math.log(sc)))[0]
+
+        grid = np.log(tc0) + np.linspace(-2.5, 2.5, 11)
+        vals = [over_tc(x) for x in grid]
+        j = int(np.argmin(vals))
+        r = scipy.optimize.minimize_scalar(
+            over_tc,
+            bounds=(grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]),
+            method="bounded",
+            options={"xatol": 1e-3},
+        )
+        return min(float(r.fun), vals[j]) - level
+
+    ends = []
+    ls0 = math.log(sig2_0)
+    for side in (-1.0, 1.0):
+        step, prev, end = 0.25, ls0, None
+        for _ in range(24):
+            cur = prev + side * step
+            if prof(cur) > 0:
+                end = scipy.optimize.brentq(prof, min(prev, cur), max(prev, cur), xtol=2e-3)
+                break
+            prev = cur
+        ends.append(math.exp(prev if end is None else end))
+    return math.sqrt(ends[0]), math.sqrt(ends[1])
+
+
+def spectral_fit(
+    blocks: BlockMeans,
+    *,
+    candidates: tuple[str, ...] = _OPTIONAL,
+    force_gm: bool = False,
+    random_walk: bool = True,
+) -> SpectralFit | None:
+    """The bias model of one axis from its block means (module docstring).
+
+    Parameters
+    ----------
+    blocks : BlockMeans
+    candidates : tuple of str
+        Optional bias terms considered (some of ``bias_instability``, ``gauss_markov``,
+        ``bias_random_walk``).
+    force_gm : bool
+        Fit white noise plus one GM only (``fit_curve(..., gauss_markov=1)``), still
+        subject to the random-walk rule when ``random_walk``.
+    random_walk : bool
+        Apply the random-walk rule (a GM whose Tc is not bounded becomes K).
+
+    Returns None when there are too few block means (fewer than ``MIN_BLOCKS``).
+    """
+    if blocks.n_blocks < MIN_BLOCKS:
+        return None
+    pg = _Periodogram(blocks)
+    if pg.i.size < MIN_BLOCKS // 8 or not pg.mean_i > 0:
+        return None
+    opts = [t for t in _OPTIONAL if t in candidates]
+    if force_gm:
+        sets = [("gauss_markov",)]
+    else:
+        sets = [c for r in range(len(opts) + 1) for c in combinations(opts, r)]
+    fits = {}
+    for s in sets:
+        m = _Model(pg, s)
+        v, u, tc = m.fit()
+        fits[s] = (2.0 * v + sum(PENALTY[t] for t in s), v, u, tc, m)
+    best = min(fits, key=lambda s: fits[s][0])
+    crit, nll, u, tc, m = fits[best]
+    gm_null = None
+    notes = []
+    if "gauss_markov" in best and random_walk:
+        rw_set = tuple(t for t in _OPTIONAL if t in best and t != "gauss_markov") + (
+            ("bias_random_walk",) if "bias_random_walk" not in best else ()
+        )
+        rw_set = tuple(t for t in _OPTIONAL if t in rw_set)
+        if rw_set not in fits:
+            mr = _Model(pg, rw_set)
+            vr, ur, _ = mr.fit()
+            fits[rw_set] = (2.0 * vr + sum(PENALTY[t] for t in rw_set), vr, ur, None, mr)
+        rise = 2.0 * (fits[rw_set][1] - nll)
+        if rise < RW_RISE:
+            gm_null = (
+                f"its correlation time is not bounded by the data: the likelihood puts Tc at"
+                f" {tc:.3g} s, but a rate random walk (the Tc -> infinity limit of a"
+                f" Gauss-Markov term) explains the block means as well (2 ln L rises by"
+                f" {max(rise, 0.0):.2f}, a bounded Tc needs {RW_RISE:.2f}) over the"
+                f" {pg.length:.3g} s log; such a GM is {RANDOM_WALK_WORDS}, so it is modelled"
+                " as bias_random_walk"
+            )
+            best = rw_set
+            crit, nll, u, tc, m = fits[best]
+        else:
+            notes.append(f"its random-walk limit is worse by {rise:.1f} in 2 ln L")
+    values = m.unscale(u, tc)
+    sigma_ci = tc_ci = None
+    if "gauss_markov" in best:
+        tc_ci = _tc_interval(pg, m, nll, tc)
+        sigma_ci = _sigma_interval(m, nll, u, tc)
+    elif gm_null is None and not force_gm and "gauss_markov" in opts:
+        gm_sets = [s for s in fits if "gauss_markov" in s]
+        alt = min(gm_sets, key=lambda s: fits[s][0])
+        gm_null = (
+            f"not supported by the data: the best model with a Gauss-Markov term"
+            f" ({_words(alt)}, Tc {fits[alt][3]:.3g} s) scores {fits[alt][0]:.1f} against"
+            f" {crit:.1f} ({_words(best)}) in 2 (-ln L) + penalty, a GM costing"
+            f" {PENALTY['gauss_markov']:.2f} for its two parameters"
+        )
+    ranked = sorted(fits, key=lambda s: fits[s][0])
+    others = ", ".join(f"{_words(s)} {fits[s][0] - crit:+.1f}" for s in ranked if s != best)
+    reason = (
+        f"Whittle likelihood of {pg.i.size} periodogram ordinates of {blocks.n_blocks} block"
+        f" means ({pg.b:.3g} s each): {_words(best)} has the smallest 2 (-ln L) + penalty"
+        f" (penalties: B and K {Z_KEEP**2:g}, GM {PENALTY['gauss_markov']:.2f})"
+        + (f"; the others score {others}" if others else "")
+        + (f"; {'; '.join(notes)}" if notes else "")
+    )
+    return SpectralFit(
+        model=_label(best),
+        terms=best,
+        values=values,
+        reason=reason,
+        criteria={_words(s): round(fits[s][0] - crit, 3) for s in fits},
+        blocks=blocks.n_blocks,
+        block_s=pg.b,
+        sigma_ci=sigma_ci,
+        tc_ci=tc_ci,
+        gm_null=gm_null,
+    )
