@@ -52,6 +52,7 @@ sys.path.insert(0, str(ROOT))
 from imu_model import theory as th  # noqa: E402
 from imu_model.allan.estimators import allan_curves  # noqa: E402
 from imu_model.identify.fit import fit_curve  # noqa: E402
+from imu_model.identify.spectral import spectral_fit  # noqa: E402
 from imu_model.names import TERMS  # noqa: E402
 from imu_model.sim.generators import NoiseTerms, simulate_log  # noqa: E402
 from imu_model.theory.curves import gauss_markov_peak  # noqa: E402
@@ -63,6 +64,9 @@ N_WHITE = 0.25 * DEG_PER_SQRT_H
 GM_PEAK_TAU, _PEAK_DEV = gauss_markov_peak("overlapping")
 GM_PEAK_AVAR = _PEAK_DEV**2
 SIGMA_LIMIT, TC_LIMIT, COVERAGE_MIN, TARGET_LENGTH = 0.10, 0.25, 0.90, 20.0
+#: Median of |Z| for a standard normal Z: median |error| = this x relative sd.
+MEDIAN_ABS_Z = 0.6745
+VISIBILITY_DEFAULT = 20.0
 #: The model's ADEV must stay within this factor of the truth over the fitted taus.
 ADEV_LIMIT = 1.25
 
@@ -82,6 +86,51 @@ def adev_worst(fit, truth: NoiseTerms) -> float:
     return float(max(r.max(), 1.0 / r.min()))
 
 
+def ideal_ou(tc: float, length: float, sigma: float, seed: int) -> tuple[float, float]:
+    """The ideal estimator: the exact AR(1) maximum likelihood of Tc from the noise-free GM
+    alone, sampled at Tc/20 over the same length (its Tc error approaches the Cramer-Rao bound
+    sqrt(2 Tc / T)), and sigma = sqrt(q Tc_hat / 2) with the true diffusion q = 2 sigma^2 / Tc."""
+    rng = np.random.default_rng(10_000 + seed)
+    dt = tc / 20.0
+    n = int(round(length * tc / dt))
+    phi = math.exp(-dt / tc)
+    e = rng.normal(scale=sigma * math.sqrt(1.0 - phi * phi), size=n)
+    x = np.empty(n)
+    x[0] = rng.normal(scale=sigma)
+    for k in range(1, n):
+        x[k] = phi * x[k - 1] + e[k]
+    ph = float(np.dot(x[:-1], x[1:]) / np.dot(x[:-1], x[:-1]))
+    tc_hat = -dt / math.log(ph) if 0.0 < ph < 1.0 else math.inf
+    q = 2.0 * sigma**2 / tc
+    return math.sqrt(q * tc_hat / 2.0), tc_hat
+
+
+def cramer_rao(tc: float, length: float, visibility: float) -> tuple[float, float]:
+    """Relative sd of sigma and Tc at the Cramer-Rao bound of this sensor (white noise N plus
+    the GM) from the Whittle information of its block means, sum_j d ln f_j d ln f_j' over the
+    Fourier frequencies (the exact likelihood's information to O(1/n))."""
+    from imu_model.allan.blocks import MAX_BLOCKS, BlockMeans
+    from imu_model.identify.spectral import _Periodogram
+
+    sigma = gm_sigma(tc, visibility)
+    nsamp = int(round(length * tc * RATE_HZ))
+    spb = max(1, math.ceil(nsamp / MAX_BLOCKS))
+    bm = BlockMeans(
+        axis="gyro_x", tau0=1.0 / RATE_HZ, samples_per_block=spb, segments=(np.zeros(nsamp // spb),)
+    )
+    pg = _Periodogram(bm)
+    h = 1e-4
+    cols = [
+        N_WHITE**2 * pg.base["noise_density"],
+        sigma**2 * pg.gm(tc),
+        sigma**2 * (pg.gm(tc * math.exp(h)) - pg.gm(tc * math.exp(-h))) / (2 * h),
+    ]
+    f = cols[0] + cols[1]
+    j = np.column_stack(cols) / f[:, None]
+    cov = np.linalg.inv(j.T @ j)
+    return 0.5 * math.sqrt(cov[1, 1]), math.sqrt(cov[2, 2])
+
+
 def run_one(
     tc: float,
     length: float,
@@ -90,58 +139,78 @@ def run_one(
     estimator: str,
     auto: bool = False,
     curve_only: bool = False,
+    full: bool = True,
 ) -> dict:
+    """One seed: sigma, Tc and intervals of ``fit_curve(curve, gauss_markov=1, blocks=...)``
+    (the block-means likelihood; ``curve_only``: the Allan-curve fit without block means),
+    the worst ADEV ratio of the full fit when ``full``, the automatic bias model when
+    ``auto``, and the ideal estimator's sigma and Tc."""
     sigma = gm_sigma(tc, visibility)
     truth = NoiseTerms(noise_density=N_WHITE, gauss_markov=((sigma, tc),))
     log = simulate_log({"gyro_x": truth}, sample_rate_hz=RATE_HZ, duration_s=length * tc, rng=seed)
     curves = allan_curves(log, estimators=(estimator,))
     curve = curves.get("gyro_x", estimator)
     blocks = None if curve_only else curves.blocks.get("gyro_x")
-    t0 = time.perf_counter()
     rec: dict = {
         "tc": tc,
         "length": length,
         "seed": seed,
         "sigma_true": sigma,
         "visibility": visibility,
+        "estimator_kind": "curve" if curve_only else "blocks",
     }
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            fit = fit_curve(curve, gauss_markov=1, blocks=blocks)
-        except Exception as exc:  # a benchmark records failures instead of stopping
-            rec.update(error=f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)
-            return rec
-    co = fit.coefficients
-    rec["seconds"] = round(time.perf_counter() - t0, 2)
-    rec["chi2_per_dof"] = round(fit.chi2 / fit.dof, 4)
-    rec["tau_max"] = float(fit.tau.max())
-    rec["terms"] = [t for t in TERMS if co.term(t) is not None]
-    rec["adev_worst"] = adev_worst(fit, truth)
-    if co.gauss_markov:
-        g = co.gauss_markov[0]
-        rec["sigma"], rec["sigma_ci"] = g.sigma.value, list(g.sigma.ci95)
-        rec["tc_fit"], rec["tc_ci"] = g.tc.value, list(g.tc.ci95)
-    else:
-        rec["gm_null"] = co.null_reasons.get("gauss_markov[0]", "")
-    if auto:
-        t1 = time.perf_counter()
+    rec["ideal_sigma"], rec["ideal_tc"] = ideal_ou(tc, length, sigma, seed)
+    t0 = time.process_time()
+    if blocks is not None:
+        # exactly the GM fit_curve(..., gauss_markov=1, blocks=blocks) reports (its curve fit
+        # of the other terms does not change it), at a fraction of the cost
+        sf = spectral_fit(blocks, force_gm=True)
+        rec["gm_seconds"] = round(time.process_time() - t0, 3)
+        if "gm_tc" in sf.values:
+            rec["sigma"], rec["sigma_ci"] = math.sqrt(sf.values["gm_sigma2"]), list(sf.sigma_ci)
+            rec["tc_fit"], rec["tc_ci"] = sf.values["gm_tc"], list(sf.tc_ci)
+        else:
+            rec["gm_null"] = sf.gm_null
+    if full or blocks is None:
+        t0 = time.process_time()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
-                fa = fit_curve(curve, gauss_markov="auto", blocks=blocks)
-                ca = fa.coefficients
-            except Exception as exc:
-                rec["auto_error"] = f"{type(exc).__name__}: {exc}"
+                fit = fit_curve(curve, gauss_markov=1, blocks=blocks)
+            except Exception as exc:  # a benchmark records failures instead of stopping
+                rec.update(error=f"{type(exc).__name__}: {exc}")
                 return rec
-        rec["auto_model"] = ca.diagnostics["bias_model"]
-        rec["auto_reason"] = ca.diagnostics["bias_model_reason"]
-        rec["auto_seconds"] = round(time.perf_counter() - t1, 2)
-        rec["auto_adev_worst"] = adev_worst(fa, truth)
-        if ca.gauss_markov:
-            g = ca.gauss_markov[0]
-            rec["auto_sigma"], rec["auto_sigma_ci"] = g.sigma.value, list(g.sigma.ci95)
-            rec["auto_tc"], rec["auto_tc_ci"] = g.tc.value, list(g.tc.ci95)
+        co = fit.coefficients
+        rec["seconds"] = round(time.process_time() - t0, 2)
+        rec["chi2_per_dof"] = round(fit.chi2 / fit.dof, 4)
+        rec["tau_max"] = float(fit.tau.max())
+        rec["terms"] = [t for t in TERMS if co.term(t) is not None]
+        rec["adev_worst"] = adev_worst(fit, truth)
+        if blocks is None:
+            if co.gauss_markov:
+                g = co.gauss_markov[0]
+                rec["sigma"], rec["sigma_ci"] = g.sigma.value, list(g.sigma.ci95)
+                rec["tc_fit"], rec["tc_ci"] = g.tc.value, list(g.tc.ci95)
+            else:
+                rec["gm_null"] = co.null_reasons.get("gauss_markov[0]", "")
+    if auto:
+        t1 = time.process_time()
+        if blocks is not None:
+            # the choice fit_curve(..., gauss_markov="auto", blocks=...) makes is the
+            # likelihood's (identify/spectral.py); the curve fit beside it does not change it
+            sa = spectral_fit(blocks)
+            rec["auto_model"], rec["auto_reason"] = sa.model, sa.reason
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    ca = fit_curve(curve, gauss_markov="auto").coefficients
+                except Exception as exc:
+                    rec["auto_error"] = f"{type(exc).__name__}: {exc}"
+                    return rec
+            rec["auto_model"] = ca.diagnostics["bias_model"]
+            rec["auto_reason"] = ca.diagnostics["bias_model_reason"]
+        rec["auto_seconds"] = round(time.process_time() - t1, 2)
     return rec
 
 
@@ -154,13 +223,23 @@ def summarise(records: list[dict]) -> list[dict]:
         found = [r for r in rs if "sigma" in r]
 
         def err(key, true, rs=rs):
-            # a miss is a 100 % error
+            # a miss (no GM: modelled as a random walk, or an error) is a 100 % error
             e = [abs(r[key] / true(r) - 1.0) if key in r else 1.0 for r in rs]
             return float(np.median(e))
+
+        def err_found(key, true, rs=found):
+            return float(np.median([abs(r[key] / true(r) - 1.0) for r in rs])) if rs else np.nan
 
         def cover(key, true, rs=rs):
             return float(np.mean([key in r and r[key][0] <= true(r) <= r[key][1] for r in rs]))
 
+        def share(pred, rs=rs):
+            got = [pred(r) for r in rs if "auto_model" in r]
+            return float(np.mean(got)) if got else np.nan
+
+        vis = rs[0].get("visibility", 20.0)
+        crb_s, crb_t = cramer_rao(tc, length, vis)
+        full = [r for r in rs if "adev_worst" in r]
         rows.append(
             {
                 "tc": tc,
@@ -169,66 +248,59 @@ def summarise(records: list[dict]) -> list[dict]:
                 "errors": sum("error" in r for r in rs),
                 "found": len(found) / len(rs),
                 "sigma_err": err("sigma", lambda r: r["sigma_true"]),
+                "sigma_err_found": err_found("sigma", lambda r: r["sigma_true"]),
                 "sigma_cover": cover("sigma_ci", lambda r: r["sigma_true"]),
                 "tc_err": err("tc_fit", lambda r: r["tc"]),
+                "tc_err_found": err_found("tc_fit", lambda r: r["tc"]),
                 "tc_cover": cover("tc_ci", lambda r: r["tc"]),
-                "tc_bound": 0.674 * math.sqrt(2.0 / length),
-                "seconds": float(np.median([r.get("seconds", np.nan) for r in rs])),
-                "adev_ok": float(np.mean([r.get("adev_worst", np.inf) <= ADEV_LIMIT for r in rs])),
-                "auto_adev_ok": float(
-                    np.mean(
-                        [
-                            r.get("auto_adev_worst", np.inf) <= ADEV_LIMIT
-                            for r in rs
-                            if "auto_model" in r
-                        ]
-                        or [np.nan]
-                    )
-                ),
+                "crb_sigma": MEDIAN_ABS_Z * crb_s,
+                "crb_tc": MEDIAN_ABS_Z * crb_t,
+                "ideal_sigma": err("ideal_sigma", lambda r: r["sigma_true"]),
+                "ideal_tc": err("ideal_tc", lambda r: r["tc"]),
+                "ou_bound": MEDIAN_ABS_Z * math.sqrt(2.0 / length),
+                "gm_seconds": float(np.median([r.get("gm_seconds", np.nan) for r in rs])),
+                "n_full": len(full),
+                "adev_ok": float(np.mean([r["adev_worst"] <= ADEV_LIMIT for r in full]))
+                if full
+                else np.nan,
                 "auto_n": sum("auto_model" in r for r in rs),
-                "auto_gm": float(
-                    np.mean(
-                        ["gauss-markov" in r.get("auto_model", "") for r in rs if "auto_model" in r]
-                        or [np.nan]
-                    )
-                ),
-                "auto_rw": float(
-                    np.mean(
-                        [r.get("auto_model") == "random-walk" for r in rs if "auto_model" in r]
-                        or [np.nan]
-                    )
-                ),
-                "auto_flicker": float(
-                    np.mean(
-                        [
-                            r.get("auto_model", "").startswith("flicker")
-                            for r in rs
-                            if "auto_model" in r
-                        ]
-                        or [np.nan]
-                    )
-                ),
+                "auto_gm": share(lambda r: "gauss-markov" in r["auto_model"]),
+                "auto_rw": share(lambda r: r["auto_model"] == "random-walk"),
+                "auto_flicker": share(lambda r: r["auto_model"].startswith("flicker")),
             }
         )
     return rows
 
 
 def print_table(rows: list[dict]) -> list[str]:
-    print(f"\nDirect GM fit (fit_curve(..., gauss_markov=1)), white + one GM at {RATE_HZ:g} Hz")
     print(
-        "median |rel. error| / 95 % CI coverage (a GM not found is a miss); Tc bound ="
-        " ideal-estimator median error; ADEV ok = share of seeds whose fitted ADEV is within"
-        f" x{ADEV_LIMIT:g} of the truth at every fitted tau; auto = bias model chosen by"
-        " gauss_markov='auto'\n"
+        f"\nGM fit (fit_curve(..., gauss_markov=1) with the block means), white + one GM at"
+        f" {RATE_HZ:g} Hz, visibility {VISIBILITY_DEFAULT:g}"
+    )
+    print(
+        "median |rel. error| over all seeds (a GM not found, i.e. modelled as a random walk,"
+        " counts 100 %) and over the seeds that found it (|found); cover = 95 % interval"
+        " covers the truth; CRB = median |error| at the Cramer-Rao bound of this sensor"
+        " (white noise included); ideal = the AR(1) MLE of the noise-free GM (its bound is"
+        " 0.674 sqrt(2 Tc/T)); ADEV ok = share of the fully fitted seeds (nA) whose model ADEV"
+        f" is within x{ADEV_LIMIT:g} of the truth at every fitted tau; auto = share of seeds"
+        " whose automatic bias model has a GM / is a random walk / has a flicker floor\n"
     )
     head = (
-        f"{'Tc s':>6s} {'T/Tc':>5s} {'n':>4s} {'found':>6s} | {'sigma err':>9s} {'cover':>6s}"
-        f" | {'Tc err':>7s} {'cover':>6s} {'bound':>6s} | {'ADEV ok':>7s} | {'s/fit':>6s}"
-        f" | {'auto: GM':>8s} {'RW':>4s} {'B':>4s} {'ADEV ok':>7s}"
+        f"{'Tc s':>6s} {'T/Tc':>5s} {'n':>4s} {'found':>5s} | {'sig err':>7s} {'|found':>6s}"
+        f" {'cover':>5s} {'CRB':>5s} {'ideal':>5s} | {'Tc err':>6s} {'|found':>6s} {'cover':>5s}"
+        f" {'CRB':>5s} {'ideal':>5s} | {'nA':>3s} {'ADEV':>4s} | {'GM':>4s} {'RW':>4s} {'B':>4s}"
     )
     print(head)
     print("-" * len(head))
     fails = []
+
+    def pc(v, w=5):
+        return f"{100 * v:{w}.0f}%" if np.isfinite(v) else " " * w + "-"
+
+    def pe(v, w=5):
+        return f"{100 * v:{w}.1f}%" if np.isfinite(v) else " " * w + "-"
+
     for r in rows:
         flag = ""
         if r["length"] >= TARGET_LENGTH:
@@ -239,22 +311,19 @@ def print_table(rows: list[dict]) -> list[str]:
                 bad.append("Tc err")
             if r["sigma_cover"] < COVERAGE_MIN or r["tc_cover"] < COVERAGE_MIN:
                 bad.append("coverage")
-            if r["adev_ok"] < COVERAGE_MIN:
+            if np.isfinite(r["adev_ok"]) and r["adev_ok"] < COVERAGE_MIN:
                 bad.append("ADEV")
             if bad:
                 flag = "  <-- " + ", ".join(bad)
                 fails.append(f"Tc = {r['tc']:g} s, T = {r['length']:g} Tc: {', '.join(bad)}")
-        auto = (
-            f" | {100 * r['auto_gm']:7.0f}% {100 * r['auto_rw']:3.0f}%"
-            f" {100 * r['auto_flicker']:3.0f}% {100 * r['auto_adev_ok']:6.0f}%"
-            if r["auto_n"]
-            else " |"
-        )
         print(
-            f"{r['tc']:6g} {r['length']:5g} {r['n']:4d} {100 * r['found']:5.0f}%"
-            f" | {100 * r['sigma_err']:8.1f}% {100 * r['sigma_cover']:5.0f}%"
-            f" | {100 * r['tc_err']:6.1f}% {100 * r['tc_cover']:5.0f}% {100 * r['tc_bound']:5.1f}%"
-            f" | {100 * r['adev_ok']:6.0f}% | {r['seconds']:6.1f}" + auto + flag
+            f"{r['tc']:6g} {r['length']:5g} {r['n']:4d} {pc(r['found'], 4)} |"
+            f" {pe(r['sigma_err'], 6)} {pe(r['sigma_err_found'])} {pc(r['sigma_cover'], 4)}"
+            f" {pe(r['crb_sigma'], 4)} {pe(r['ideal_sigma'], 4)} |"
+            f" {pe(r['tc_err'])} {pe(r['tc_err_found'])} {pc(r['tc_cover'], 4)}"
+            f" {pe(r['crb_tc'], 4)} {pe(r['ideal_tc'], 4)} |"
+            f" {r['n_full']:3d} {pc(r['adev_ok'], 3)} |"
+            f" {pc(r['auto_gm'], 3)} {pc(r['auto_rw'], 3)} {pc(r['auto_flicker'], 3)}" + flag
         )
     return fails
 
@@ -283,6 +352,17 @@ def main(argv=None) -> int:
         help="also fit gauss_markov='auto' and report the bias model chosen",
     )
     p.add_argument(
+        "--adev-seeds",
+        type=int,
+        default=20,
+        help="seeds per cell that also get the full fit (the ADEV check; it costs most)",
+    )
+    p.add_argument(
+        "--curve-only",
+        action="store_true",
+        help="the Allan-curve fit alone (no block means), the estimator before the likelihood",
+    )
+    p.add_argument(
         "--jobs", type=int, default=1, help="worker processes (the machine is shared: default 1)"
     )
     p.add_argument("--records", metavar="FILE", help="append one JSON line per fit")
@@ -295,12 +375,22 @@ def main(argv=None) -> int:
         return 1 if print_table(summarise(recs)) else 0
     tcs = [float(t) for t in a.tc.split(",")]
     lengths = [float(x) for x in a.lengths.split(",")]
+    # seed-major: a run stopped early has the same seeds in every cell
     todo = [
-        (tc, length, seed, a.visibility, a.estimator, a.auto)
+        (
+            tc,
+            length,
+            seed,
+            a.visibility,
+            a.estimator,
+            a.auto,
+            a.curve_only,
+            seed < a.first_seed + a.adev_seeds,
+        )
+        for seed in range(a.first_seed, a.first_seed + a.seeds)
         for tc in tcs
         for length in lengths
         if length * tc * RATE_HZ <= a.max_samples
-        for seed in range(a.first_seed, a.first_seed + a.seeds)
     ]
     t0 = time.perf_counter()
     out = open(a.records, "a") if a.records else None  # noqa: SIM115 (closed below)

@@ -85,7 +85,6 @@ from .bias_model import (
     tc_profile_interval,
 )
 from .checks import filter_check
-from .spectral import spectral_fit
 from .coefficients import (
     Z_KEEP,
     AxisCoefficients,
@@ -110,6 +109,7 @@ from .gls import (
     select_points,
     tau_ranges,
 )
+from .spectral import spectral_fit
 
 __all__ = ["identify", "fit_curve", "CurveFit", "METHODS", "BIAS_MODELS"]
 

@@ -28,11 +28,12 @@ block means.
 
 The bias model is chosen among white noise plus any of {B, GM, K} by the smallest
 2 (-ln L) + penalty, the penalty of a term being the likelihood-ratio threshold the
-whole-curve fit uses for it (``Z_KEEP``^2 for B and K, ``Z_GM_AUTO``^2 for the two
-parameters of a GM).  A GM whose Tc the likelihood does not bound from above (its
-Tc -> infinity limit, a random walk with K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in
-2 ln L) is modelled as that random walk.  sigma and Tc get profile-likelihood 95 %
-intervals (2 ln L within chi2_1(0.95) of its maximum, the other parameters refitted).
+whole-curve fit uses for it (``Z_KEEP``^2 for B and K), and for a GM, a random walk with
+one more parameter (1/Tc) on its boundary, that plus ``RW_RISE``.  A GM whose Tc the
+likelihood does not bound from above (its Tc -> infinity limit, a random walk with
+K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in 2 ln L) is modelled as that random
+walk.  sigma and Tc get profile-likelihood 95 % intervals (2 ln L within chi2_1(0.95) of
+its maximum, the other parameters refitted).
 
 For a noise-free, continuously observed GM of length T the Cramer-Rao bound on 1/Tc gives
 a relative sd of Tc of at least sqrt(2 Tc / T); this estimator is close to it (README,
@@ -53,7 +54,7 @@ import scipy.special
 
 from ..allan.blocks import BlockMeans
 from ..stats import chi2_quantile
-from .bias_model import RANDOM_WALK_WORDS, Z_GM_AUTO
+from .bias_model import RANDOM_WALK_WORDS
 from .coefficients import Z_KEEP
 
 __all__ = ["SpectralFit", "spectral_fit", "MIN_BLOCKS", "NU_MAX"]
@@ -67,12 +68,19 @@ _MIN_SEGMENT = 64
 #: Highest frequency used, cycles per block (see the module docstring).
 NU_MAX = 0.25
 
-#: Penalty in 2 ln L of each optional term of the bias model (its likelihood-ratio threshold).
-PENALTY = {"bias_instability": Z_KEEP**2, "bias_random_walk": Z_KEEP**2, "gauss_markov": Z_GM_AUTO**2}
-
 #: 2 ln L a GM must beat its random-walk limit by for its Tc to count as bounded: the one-sided
 #: 5 % test of a parameter on its boundary (1/Tc = 0), chi2_1(0.90) (Self & Liang 1987).
 RW_RISE = float(chi2_quantile(0.90, 1))
+
+#: Penalty in 2 ln L of each optional term of the bias model: Z_KEEP^2 (the whole-curve fit's
+#: threshold) for B and K; a GM is a random walk plus one parameter, 1/Tc, tested on its
+#: boundary, so it costs Z_KEEP^2 + RW_RISE: it replaces K (or B) only when it explains the
+#: block means better by RW_RISE.
+PENALTY = {
+    "bias_instability": Z_KEEP**2,
+    "bias_random_walk": Z_KEEP**2,
+    "gauss_markov": Z_KEEP**2 + RW_RISE,
+}
 
 #: Rise of 2 ln L that bounds a 95 % profile-likelihood interval.
 CHI2_95 = float(chi2_quantile(0.95, 1))
@@ -83,8 +91,11 @@ _TC_LOW_BLOCKS, _TC_HIGH_LENGTHS = 2.0, 10.0
 #: Log-Tc grid of the profile, points per decade.
 _TC_PER_DECADE = 8
 
-#: Lower bound of a log coefficient relative to its scale (a term at zero sits there).
-_LOG_FLOOR = -40.0
+#: A scaled coefficient below this is zero (its log is reported at this floor).
+_C_FLOOR = 1e-30
+
+#: Fisher-scoring passes at most, and the relative change of -ln L that ends them.
+_SCORING_ITER, _SCORING_TOL = 200, 1e-11
 
 _OPTIONAL = ("bias_instability", "gauss_markov", "bias_random_walk")
 _SYMBOL = {"bias_instability": "B", "gauss_markov": "GM", "bias_random_walk": "K"}
@@ -252,34 +263,58 @@ class _Model:
         return np.column_stack(cols)
 
     def fit_linear(self, tc: float | None, u0: np.ndarray | None = None, fixed=None):
-        """Minimise -ln L over the log coefficients at a given Tc; ``fixed`` = (index, log c)."""
+        """Minimise -ln L over the (scaled) coefficients at a given Tc; ``fixed`` = (index,
+        log coefficient) holds one.  Returns (-ln L, log coefficients; a zero at the floor).
+
+        The model is linear in the coefficients, so the Whittle score equations
+        sum_j X_ja (f_j - I_j) / f_j^2 = 0 are solved by Fisher scoring, i.e. iteratively
+        reweighted non-negative least squares of I_j on X_j with weights 1 / f_j^2, each
+        step halved until -ln L does not rise."""
         x = self.design(tc)
         i = self.pg.i
         k = x.shape[1]
-        u = np.full(k, math.log(1.0 / k)) if u0 is None else np.array(u0, dtype=float)
         free = np.ones(k, dtype=bool)
+        off = np.zeros(i.size)
+        c_fix = 0.0
         if fixed is not None:
             free[fixed[0]] = False
+            c_fix = math.exp(fixed[1])
+            off = x[:, fixed[0]] * c_fix
+        xf = x[:, free]
+        if u0 is None:
+            c = np.full(xf.shape[1], 1.0 / k)
+        else:
+            c = np.exp(np.asarray(u0, dtype=float)[free])
+            c[c < _C_FLOOR] = 0.0
+        f = off + xf @ c
+        if not np.all(f > 0):
+            c = np.full(xf.shape[1], 1.0 / k)
+            f = off + xf @ c
+        val = _nll(f, i)
+        for _ in range(_SCORING_ITER):
+            w = 1.0 / f
+            new, _ = scipy.optimize.nnls(xf * w[:, None], (i - off) * w, maxiter=50 * k)
+            step = 1.0
+            while True:
+                cand = c + step * (new - c)
+                fc = off + xf @ cand
+                if np.all(fc > 0):
+                    vc = _nll(fc, i)
+                    if vc <= val + 1e-12 * abs(val):
+                        break
+                step *= 0.5
+                if step < 1e-4:
+                    cand, fc, vc = c, f, val
+                    break
+            done = abs(val - vc) <= _SCORING_TOL * max(abs(val), 1.0)
+            c, f, val = cand, fc, vc
+            if done:
+                break
+        u = np.empty(k)
+        u[free] = np.log(np.maximum(c, _C_FLOOR))
+        if fixed is not None:
             u[fixed[0]] = fixed[1]
-
-        def fun(v):
-            uu = u.copy()
-            uu[free] = v
-            c = np.exp(uu)
-            f = x @ c
-            w = 1.0 / f - i / f**2
-            return _nll(f, i), (c * (x.T @ w))[free]
-
-        res = scipy.optimize.minimize(
-            fun,
-            u[free],
-            jac=True,
-            method="L-BFGS-B",
-            bounds=[(_LOG_FLOOR, 30.0)] * int(free.sum()),
-            options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-9},
-        )
-        u[free] = res.x
-        return float(res.fun), u
+        return float(val), u
 
     def unscale(self, u: np.ndarray, tc: float | None) -> dict[str, float]:
         c = np.exp(u)
