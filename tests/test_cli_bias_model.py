@@ -47,7 +47,9 @@ def test_generate_bias_model_auto_makes_one_gm_state_of_a_gm_sensor(cli, tmp_pat
     assert g.sigma == pytest.approx(2e-3, rel=0.15)
     assert g.tc == pytest.approx(30.0, rel=0.4)
     chosen = m.provenance["analysis"]["bias_model"]["gyro_x"]
-    assert chosen["model"] == "gauss-markov" and "GM kept (z = " in chosen["reason"]
+    # chosen by the likelihood of the block means, the random walk clearly worse
+    assert chosen["model"] == "gauss-markov" and "N + GM has the smallest" in chosen["reason"]
+    assert "its random-walk limit is worse by" in chosen["reason"]
     # the same choice in coefficients.yaml, when fit writes it
     coeffs = tmp_path / "coefficients.yaml"
     code, stdout, err = cli("fit", src, "-o", coeffs, "--gauss-markov", "auto", "-q")

@@ -271,7 +271,7 @@ def fit_curve(
         )
     if spec is not None:
         sel = _spectral_selection(prob, spec, active, null)
-        bias = (spec.model, spec.reason) if choose else None
+        bias = (_spectral_label(prob, sel), spec.reason) if choose else None
     elif choose:
         sel = auto_selection(prob, active, null, random_walk="bias_random_walk" in terms)
         bias = bias_model(prob, sel)
@@ -322,14 +322,16 @@ def fit_curve(
 
 
 def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> Selected:
-    """The curve fit of the terms besides the bias model the block-means likelihood chose:
-    its GM held fixed (subtracted, its scatter in the covariance), B and K candidates only
-    when that model has them."""
+    """The curve fit beside the bias model the block-means likelihood chose.  With a GM: that
+    GM held fixed (subtracted, its scatter in the covariance), B and K candidates only when
+    the chosen model has them.  Without one: exactly the fit without a GM (the curve fit
+    then keeps B and K by their z, as ``gauss_markov=0`` does), with the GM's reason."""
     null = dict(null)
-    if "gauss_markov" in spec.terms:
-        prob.fix_gm(spec.values["gm_sigma2"], spec.values["gm_tc"])
-    elif spec.gm_null:
-        null["gauss_markov[0]"] = spec.gm_null
+    if "gauss_markov" not in spec.terms:
+        if spec.gm_null:
+            null["gauss_markov[0]"] = spec.gm_null
+        return fit_problem(prob, active, null, 0)
+    prob.fix_gm(spec.values["gm_sigma2"], spec.values["gm_tc"])
     keep = []
     for t in active:
         if t in ("bias_instability", "bias_random_walk") and t not in spec.terms:
@@ -340,6 +342,16 @@ def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> S
             continue
         keep.append(t)
     return fit_problem(prob, keep, null, 0)
+
+
+def _spectral_label(prob: Problem, sel: Selected) -> str:
+    """The bias model of a fit beside the block-means likelihood (its fixed GM included)."""
+    has_b = "bias_instability" in sel.active
+    if prob.fixed_gm is not None:
+        return "flicker+gauss-markov" if has_b else "gauss-markov"
+    if has_b:
+        return "flicker"
+    return "random-walk" if "bias_random_walk" in sel.active else "white"
 
 
 def _finish(

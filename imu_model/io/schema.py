@@ -398,7 +398,20 @@ def check_analysis(doc: Any) -> None:
         for est, curve in block.items():
             if est == "unit":
                 continue
+            if est == "block_means":
+                _check_block_means(curve, f"{at}.block_means")
+                continue
             _check_curve(curve, f"{at}.{est}")
+
+
+def _check_block_means(bm: Any, at: str) -> None:
+    """The block means of an axis (imu_model.allan.blocks): a positive whole block length and
+    finite values, one list per segment."""
+    bm = _mapping(bm, at)
+    _number(bm.get("samples_per_block"), f"{at}.samples_per_block", lo=1, integer=True)
+    for i, seg in enumerate(_list(bm.get("segments"), f"{at}.segments")):
+        for k, v in enumerate(_list(seg, f"{at}.segments[{i}]")):
+            _number(v, f"{at}.segments[{i}][{k}]")
 
 
 def _check_segments(segments: Any, n: int | None, at: str) -> None:
