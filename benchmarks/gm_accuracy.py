@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from imu_model import theory as th  # noqa: E402
+from imu_model.allan.blocks import block_means  # noqa: E402
 from imu_model.allan.estimators import allan_curves  # noqa: E402
 from imu_model.identify.fit import fit_curve  # noqa: E402
 from imu_model.identify.spectral import spectral_fit  # noqa: E402
@@ -148,9 +149,16 @@ def run_one(
     sigma = gm_sigma(tc, visibility)
     truth = NoiseTerms(noise_density=N_WHITE, gauss_markov=((sigma, tc),))
     log = simulate_log({"gyro_x": truth}, sample_rate_hz=RATE_HZ, duration_s=length * tc, rng=seed)
-    curves = allan_curves(log, estimators=(estimator,))
-    curve = curves.get("gyro_x", estimator)
-    blocks = None if curve_only else curves.blocks.get("gyro_x")
+    if full or curve_only:
+        curves = allan_curves(log, estimators=(estimator,))
+        curve = curves.get("gyro_x", estimator)
+        blocks = None if curve_only else curves.blocks.get("gyro_x")
+    else:
+        # the likelihood alone needs only the block means allan_curves would compute
+        curve = None
+        blocks = block_means(
+            log.column("gyro_x"), log.contiguous_segments, tau0=log.tau0, axis="gyro_x"
+        )
     rec: dict = {
         "tc": tc,
         "length": length,
@@ -215,8 +223,10 @@ def run_one(
 
 
 def summarise(records: list[dict]) -> list[dict]:
+    # a resumed run may repeat a seed: the last record of each (Tc, length, seed) counts
+    last = {(r["tc"], r["length"], r["seed"]): r for r in records}
     cells: dict = {}
-    for r in records:
+    for r in last.values():
         cells.setdefault((r["tc"], r["length"]), []).append(r)
     rows = []
     for (tc, length), rs in sorted(cells.items()):

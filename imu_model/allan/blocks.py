@@ -1,4 +1,4 @@
-"""Block means of the rate: the record the bias-model likelihood reads (docs/theory.md §5.5).
+"""Block means of the rate: the record the bias-model likelihood reads (docs/theory.md §5.6).
 
 An Allan curve keeps a few dozen numbers per axis and so loses most of what a long log says
 about a bias whose correlation time is a few percent of it: the longest taus of the curve

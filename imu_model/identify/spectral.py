@@ -1,43 +1,47 @@
 """The bias model and its Gauss-Markov term from the Whittle likelihood of block means.
 
-docs/theory.md §5.5.  The rate's means over blocks of length b (:class:`BlockMeans`) are
-differenced once: an offset and a linear rate ramp then only touch frequency zero, which
-is left out, and a rate random walk becomes stationary.  The periodogram I_j of the
-differences at the Fourier frequencies nu_j = j / n (cycles per block) has, for Gaussian
-data, the expectation f(nu_j) and is close to independent exponential variates, so
+docs/theory.md §5.6.  The rate's means over blocks of length b (:class:`BlockMeans`, up to
+16384 per axis) have, for Gaussian data, a periodogram I_j at the Fourier frequencies
+nu_j = j / n (cycles per block, j >= 1: an offset only touches j = 0) whose ordinates are
+close to independent exponential variates of mean E I_j, so
 
-    -ln L = sum_j [ ln f(nu_j) + I_j / f(nu_j) ]          (Whittle 1953)
+    -ln L = sum_j [ ln E I_j + I_j / E I_j ]         (Whittle 1953)
 
-is the log likelihood up to a constant, nearly as efficient as the exact one.  f is exact
-for each term of the model (two-sided IEEE 952 spectra S(f) averaged over a block, aliased,
-times the differencing gain D = 4 sin^2(pi nu)):
+is the log likelihood up to a constant and O(1/n), nearly as efficient as the exact one.
+E I_j is the *expected periodogram* of the finite series, leakage included, not the
+spectrum (the debiased Whittle likelihood, Sykulski et al. 2019, Biometrika 106(2)): at the
+lowest frequencies, where a GM's information about Tc lives, the spectrum would be biased.
+E I_j is linear in the squared coefficients, and exact for each term of the model:
 
-* white rate noise N:  D N^2 / b;
-* flicker B:           D B^2 sin^2(pi nu) / (2 pi^3) [zeta(3, nu) + zeta(3, 1 - nu)]
-  (S = B^2 / (2 pi |f|) times sinc^2, summed over the aliases with the Hurwitz zeta);
-* rate random walk K:  K^2 b (2 + cos 2 pi nu) / 3  (the differences are an MA(1):
-  variance 2 K^2 b / 3, lag-one covariance K^2 b / 6);
-* a first-order Gauss-Markov term (sigma, Tc), a = b / Tc, phi = exp(-a):
-  D sigma^2 [g0 + 2 c (cos w - phi) / (1 - 2 phi cos w + phi^2)], w = 2 pi nu,
-  g0 = 2 (a - 1 + e^-a) / a^2, c = (1 - phi)^2 / a^2 (the block means of an
-  Ornstein-Uhlenbeck process are an ARMA(1,1)).
+* white rate noise N:  N^2 / b;
+* a first-order Gauss-Markov term (sigma, Tc), a = b / Tc: the block means of an
+  Ornstein-Uhlenbeck process have the autocovariance sigma^2 2 (a - 1 + e^-a) / a^2 at
+  lag 0 and sigma^2 (1 - e^-a)^2 / a^2 e^(-a (h - 1)) at lag h >= 1, and
+  E I_j = sum_{|h| < n} (1 - |h|/n) acov(h) cos(2 pi j h / n), one FFT per Tc;
+* rate random walk K and flicker B: the block means are a cumulated stationary series
+  (increments an MA(1) with variance 2 K^2 b / 3 and lag-one covariance K^2 b / 6; for
+  flicker, S = B^2 / (2 pi |f|) averaged over a block and aliased, sum_k sinc^2 / |nu + k|
+  by the Hurwitz zeta, transformed to lags), whose expected periodogram has the closed
+  form of :func:`_expected_cumulated`.
 
 Only nu <= ``NU_MAX`` is used: the upper half of the band adds nothing about the bias and
 holds what a sensor's output filter, quantization or white angle noise leaves in the
-block means.
+block means.  The coefficients at a given Tc solve the Whittle score equations by Fisher
+scoring (reweighted non-negative least squares); Tc is profiled on a log grid and refined.
 
 The bias model is chosen among white noise plus any of {B, GM, K} by the smallest
 2 (-ln L) + penalty, the penalty of a term being the likelihood-ratio threshold the
 whole-curve fit uses for it (``Z_KEEP``^2 for B and K), and for a GM, a random walk with
-one more parameter (1/Tc) on its boundary, that plus ``RW_RISE``.  A GM whose Tc the
-likelihood does not bound from above (its Tc -> infinity limit, a random walk with
+one more parameter (1/Tc) on its boundary, that plus ``RW_RISE``; a model with a GM must
+also lead the best one with a flicker floor by ``FLICKER_MARGIN`` (the two are not
+nested).  A GM whose Tc the likelihood does not bound from above (its Tc -> infinity limit, a random walk with
 K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in 2 ln L) is modelled as that random
 walk.  sigma and Tc get profile-likelihood 95 % intervals (2 ln L within chi2_1(0.95) of
 its maximum, the other parameters refitted).
 
-For a noise-free, continuously observed GM of length T the Cramer-Rao bound on 1/Tc gives
-a relative sd of Tc of at least sqrt(2 Tc / T); this estimator is close to it (README,
-benchmarks/gm_accuracy.py).
+No estimator does better than the Cramer-Rao bound; for a noise-free, continuously observed
+GM of length T it gives a relative sd of Tc of sqrt(2 Tc / T), and white noise on top makes
+it wider (benchmarks/gm_accuracy.py prints both beside this estimator's errors).
 
 Internal to :mod:`imu_model.identify` (used by :mod:`~imu_model.identify.fit`).
 """
@@ -81,6 +85,13 @@ PENALTY = {
     "bias_random_walk": Z_KEEP**2,
     "gauss_markov": Z_KEEP**2 + RW_RISE,
 }
+
+#: Lead in 2 (-ln L) + penalty a model with a GM needs over the best model with a flicker
+#: floor (and no GM): the two are not nested, and a GM's free Tc lets it follow a stretch of
+#: a flicker spectrum.  On flicker + random-walk sensors (the consumer-MEMS preset, 2 h,
+#: 100 Hz, 12 seeds x 2 axes) a GM model led B + K by 0.9-3.3 after the penalties in 8 of 24
+#: logs; the margin of one more parameter at z = 2 keeps them flicker.
+FLICKER_MARGIN = Z_KEEP**2
 
 #: Rise of 2 ln L that bounds a 95 % profile-likelihood interval.
 CHI2_95 = float(chi2_quantile(0.95, 1))
@@ -142,11 +153,9 @@ class SpectralFit:
 
 class _Periodogram:
     """Periodogram of the block means of every usable segment, with the expected periodogram
-    of each term: the expectation of the finite-length periodogram, leakage included, not
-    the spectrum (the debiased Whittle likelihood, Sykulski et al. 2019, Biometrika 106(2)).
-    The block means are not differenced (that would bury the low frequencies, where a GM
-    lives, under the end effect of the white noise); the random walk and the flicker floor
-    enter through the exact expected periodogram of a cumulated stationary series."""
+    of each term (module docstring).  The block means are not differenced: the end effect
+    of the differenced white noise, (Y_n - Y_0)^2 / n in every ordinate, would bury the
+    lowest frequencies, where a GM lives."""
 
     def __init__(self, blocks: BlockMeans):
         b = blocks.block_s
@@ -484,9 +493,24 @@ def spectral_fit(
         v, u, tc = m.fit()
         fits[s] = (2.0 * v + sum(PENALTY[t] for t in s), v, u, tc, m)
     best = min(fits, key=lambda s: fits[s][0])
-    crit, nll, u, tc, m = fits[best]
     gm_null = None
     notes = []
+    flicker = [s for s in fits if "bias_instability" in s and "gauss_markov" not in s]
+    if "gauss_markov" in best and flicker and not force_gm:
+        rival = min(flicker, key=lambda s: fits[s][0])
+        lead = fits[rival][0] - fits[best][0]
+        if lead < FLICKER_MARGIN:
+            gm_null = (
+                f"not supported by the data: the best model with a Gauss-Markov term"
+                f" ({_words(best)}, Tc {fits[best][3]:.3g} s) leads the best with a flicker"
+                f" floor ({_words(rival)}) by {lead:.2f} in 2 (-ln L) + penalty only; a GM"
+                f" and a flicker floor are not nested, and a GM must lead by"
+                f" {FLICKER_MARGIN:g}"
+            )
+            best = min((s for s in fits if "gauss_markov" not in s), key=lambda s: fits[s][0])
+        else:
+            notes.append(f"the best model with a flicker floor scores {lead:+.1f}")
+    crit, nll, u, tc, m = fits[best]
     if "gauss_markov" in best and random_walk:
         rw_set = tuple(t for t in _OPTIONAL if t in best and t != "gauss_markov") + (
             ("bias_random_walk",) if "bias_random_walk" not in best else ()
