@@ -34,10 +34,10 @@ The bias model is chosen among white noise plus any of {B, GM, K} by the smalles
 whole-curve fit uses for it (``Z_KEEP``^2 for B and K), and for a GM, a random walk with
 one more parameter (1/Tc) on its boundary, that plus ``RW_RISE``; a model with a GM must
 also lead the best one with a flicker floor by ``FLICKER_MARGIN`` (the two are not
-nested).  A GM whose Tc the likelihood does not bound from above (its Tc -> infinity limit, a random walk with
-K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in 2 ln L) is modelled as that random
-walk.  sigma and Tc get profile-likelihood 95 % intervals (2 ln L within chi2_1(0.95) of
-its maximum, the other parameters refitted).
+nested).  A GM whose Tc the likelihood does not bound from above (its Tc -> infinity
+limit, a random walk with K^2 = 2 sigma^2 / Tc, within ``RW_RISE`` of it in 2 ln L) is
+modelled as that random walk.  sigma and Tc get profile-likelihood 95 % intervals
+(2 ln L within chi2_1(0.95) of its maximum, the other parameters refitted).
 
 No estimator does better than the Cramer-Rao bound; for a noise-free, continuously observed
 GM of length T it gives a relative sd of Tc of sqrt(2 Tc / T), and white noise on top makes
