@@ -12,25 +12,38 @@ the white noise's AVAR there, N^2 / (1.893 Tc):
 i.e. sigma = 1.67 N (Tc = 10 s), 0.53 N (100 s), 0.17 N (1000 s): the bump stands
 about a factor sqrt(V) = 4.5 above the white-noise ADEV.
 
-For each correlation time Tc and log length T (in Tc) it fits the overlapping Allan curve
-with ``fit_curve(curve, gauss_markov=1)`` and reports the median |relative error| of sigma
-and Tc, the share of seeds whose 95 % interval covers the truth (a GM not found counts as
-a miss), and the share of seeds where the GM was kept.  The last column is a lower bound
-for Tc: an ideal, noise-free, continuously observed GM (Ornstein-Uhlenbeck) process of
-length T has Var(1/Tc_hat) >= 2 / (Tc T) (its Fisher information for 1/Tc is T Tc / 2),
-so the relative sd of Tc_hat is at least sqrt(2 Tc / T) and its median |error| at least
-0.674 sqrt(2 Tc / T) (21 % at 20 Tc, 9.5 % at 100 Tc); no estimator from the same log can
-do better on average, an Allan-curve fit with white noise on top does worse.
+For each correlation time Tc and log length T (in Tc) it identifies the GM as
+``fit_curve(curve, gauss_markov=1, blocks=...)`` does, from the likelihood of the log's block
+means (imu_model/identify/spectral.py; ``--curve-only``: the Allan-curve fit without them),
+and reports the median |relative error| of sigma and Tc over all seeds (a GM not found, i.e.
+modelled as the random walk it cannot be told from, counts as a 100 % error) and over the
+seeds that found it, the share of seeds whose 95 % interval covers the truth (a GM not
+found counts as a miss), and the share of seeds where the GM was kept.  The first
+``--adev-seeds`` seeds of each cell also get the full fit (the curve fit of the other terms
+beside the GM), whose model ADEV is compared with the truth's.
+
+Two references stand beside the errors:
+
+* CRB: the median |error| (0.674 x the relative sd) at the Cramer-Rao bound of *this*
+  sensor, white noise included, from the Whittle information of its block means;
+* ideal: the median |error| of an ideal estimator that sees the GM itself, noise-free,
+  sampled at Tc/20 (the exact AR(1) maximum likelihood of Tc, and sigma^2 = q Tc_hat / 2
+  with the true diffusion q = 2 sigma^2 / Tc).  Its Fisher information for theta = 1/Tc is
+  T / (2 theta), so its relative sd of Tc is sqrt(2 Tc / T): median 21 % at 20 Tc, 9.5 % at
+  100 Tc, and half that for sigma.  White noise on top hides the GM's spectrum above a few
+  times 1/Tc, so the CRB of the real sensor is wider (32 % for Tc at 20 Tc).
 
 Targets (issue 16): median error of sigma <= 10 % and of Tc <= 25 % once T >= 20 Tc,
-coverage >= 90 %.  With ``--auto`` it also fits ``gauss_markov="auto"`` and reports the
-share of seeds whose chosen bias model has a GM, is a random walk, or has a flicker floor.
+coverage >= 90 %.  With ``--auto`` it also reports the share of seeds whose automatic bias
+model (``gauss_markov="auto"``, the likelihood's choice) has a GM, is a random walk, or has
+a flicker floor.
 
 Run:  python benchmarks/gm_accuracy.py [--seeds 20] [--tc 10,100,1000] [--lengths 5,20,100]
-          [--jobs 1] [--records runs.jsonl]
-A cell of 20 seeds takes minutes (the 100-Tc logs of Tc = 1000 s have 10 M samples);
-``--records`` appends one JSON line per fit and ``--summarise FILE`` prints the table of
-such a file without fitting.
+          [--auto] [--adev-seeds 20] [--jobs 1] [--records runs.jsonl] [--first-seed 0]
+Seeds run seed-major (every cell gets seed k before any gets k + 1), so a stopped run has
+the same seeds in every cell; ``--records`` appends one JSON line per seed, ``--first-seed``
+resumes, and ``--summarise FILE`` prints the table of such a file (the last record of each
+seed counts) without fitting.  The 100-Tc logs of Tc = 1000 s have 10 M samples.
 """
 
 from __future__ import annotations
@@ -38,6 +51,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 import warnings
@@ -53,7 +67,7 @@ from imu_model import theory as th  # noqa: E402
 from imu_model.allan.blocks import block_means  # noqa: E402
 from imu_model.allan.estimators import allan_curves  # noqa: E402
 from imu_model.identify.fit import fit_curve  # noqa: E402
-from imu_model.identify.spectral import spectral_fit  # noqa: E402
+from imu_model.identify.spectral import FLICKER_MARGIN, spectral_fit  # noqa: E402
 from imu_model.names import TERMS  # noqa: E402
 from imu_model.sim.generators import NoiseTerms, simulate_log  # noqa: E402
 from imu_model.theory.curves import gauss_markov_peak  # noqa: E402
@@ -208,6 +222,7 @@ def run_one(
             # likelihood's (identify/spectral.py); the curve fit beside it does not change it
             sa = spectral_fit(blocks)
             rec["auto_model"], rec["auto_reason"] = sa.model, sa.reason
+            rec["auto_rule"] = "flicker-margin"
         else:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -220,6 +235,30 @@ def run_one(
             rec["auto_reason"] = ca.diagnostics["bias_model_reason"]
         rec["auto_seconds"] = round(time.process_time() - t1, 2)
     return rec
+
+
+_LABELS = {"N": "white", "N + B": "flicker", "N + K": "random-walk", "N + B + K": "flicker"}
+
+
+def auto_model(r: dict) -> str:
+    """The automatic bias model of a record.  Records made before the flicker margin of
+    identify/spectral.py (no ``auto_rule``) get it applied to the candidate scores their reason
+    lists: a GM model leading the best flicker model by less than FLICKER_MARGIN gives way to
+    the best model without a GM (the same deterministic rule, at the 0.1 resolution of the
+    printed scores)."""
+    model = r["auto_model"]
+    if r.get("auto_rule") == "flicker-margin" or "gauss-markov" not in model:
+        return model
+    reason = r.get("auto_reason", "")
+    if "the others score" not in reason:
+        return model
+    tail = reason.split("the others score", 1)[1].split(";", 1)[0]
+    scores = {n.strip(): float(v) for n, v in re.findall(r"(N(?: \+ [A-Z]+)*) ([+-][0-9.]+)", tail)}
+    flick = [v for n, v in scores.items() if "B" in n and "GM" not in n]
+    if flick and min(flick) < FLICKER_MARGIN:
+        plain = {n: v for n, v in scores.items() if "GM" not in n}
+        return _LABELS[min(plain, key=plain.get)]
+    return model
 
 
 def summarise(records: list[dict]) -> list[dict]:
@@ -244,7 +283,7 @@ def summarise(records: list[dict]) -> list[dict]:
             return float(np.mean([key in r and r[key][0] <= true(r) <= r[key][1] for r in rs]))
 
         def share(pred, rs=rs):
-            got = [pred(r) for r in rs if "auto_model" in r]
+            got = [pred(auto_model(r)) for r in rs if "auto_model" in r]
             return float(np.mean(got)) if got else np.nan
 
         vis = rs[0].get("visibility", 20.0)
@@ -274,9 +313,9 @@ def summarise(records: list[dict]) -> list[dict]:
                 if full
                 else np.nan,
                 "auto_n": sum("auto_model" in r for r in rs),
-                "auto_gm": share(lambda r: "gauss-markov" in r["auto_model"]),
-                "auto_rw": share(lambda r: r["auto_model"] == "random-walk"),
-                "auto_flicker": share(lambda r: r["auto_model"].startswith("flicker")),
+                "auto_gm": share(lambda m: "gauss-markov" in m),
+                "auto_rw": share(lambda m: m == "random-walk"),
+                "auto_flicker": share(lambda m: m.startswith("flicker")),
             }
         )
     return rows
