@@ -67,7 +67,11 @@ from imu_model import theory as th  # noqa: E402
 from imu_model.allan.blocks import block_means  # noqa: E402
 from imu_model.allan.estimators import allan_curves  # noqa: E402
 from imu_model.identify.fit import fit_curve  # noqa: E402
-from imu_model.identify.spectral import FLICKER_MARGIN, spectral_fit  # noqa: E402
+from imu_model.identify.spectral import (  # noqa: E402
+    FLICKER_MARGIN,
+    gm_cramer_rao,
+    spectral_fit,
+)
 from imu_model.names import TERMS  # noqa: E402
 from imu_model.sim.generators import NoiseTerms, simulate_log  # noqa: E402
 from imu_model.theory.curves import gauss_markov_peak  # noqa: E402
@@ -122,28 +126,9 @@ def ideal_ou(tc: float, length: float, sigma: float, seed: int) -> tuple[float, 
 
 def cramer_rao(tc: float, length: float, visibility: float) -> tuple[float, float]:
     """Relative sd of sigma and Tc at the Cramer-Rao bound of this sensor (white noise N plus
-    the GM) from the Whittle information of its block means, sum_j d ln f_j d ln f_j' over the
-    Fourier frequencies (the exact likelihood's information to O(1/n))."""
-    from imu_model.allan.blocks import MAX_BLOCKS, BlockMeans
-    from imu_model.identify.spectral import _Periodogram
-
-    sigma = gm_sigma(tc, visibility)
-    nsamp = int(round(length * tc * RATE_HZ))
-    spb = max(1, math.ceil(nsamp / MAX_BLOCKS))
-    bm = BlockMeans(
-        axis="gyro_x", tau0=1.0 / RATE_HZ, samples_per_block=spb, segments=(np.zeros(nsamp // spb),)
-    )
-    pg = _Periodogram(bm)
-    h = 1e-4
-    cols = [
-        N_WHITE**2 * pg.base["noise_density"],
-        sigma**2 * pg.gm(tc),
-        sigma**2 * (pg.gm(tc * math.exp(h)) - pg.gm(tc * math.exp(-h))) / (2 * h),
-    ]
-    f = cols[0] + cols[1]
-    j = np.column_stack(cols) / f[:, None]
-    cov = np.linalg.inv(j.T @ j)
-    return 0.5 * math.sqrt(cov[1, 1]), math.sqrt(cov[2, 2])
+    the GM), from the Whittle information of its block means."""
+    n = int(round(length * tc * RATE_HZ))
+    return gm_cramer_rao(n, 1.0 / RATE_HZ, N_WHITE, gm_sigma(tc, visibility), tc)
 
 
 def run_one(

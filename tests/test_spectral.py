@@ -138,23 +138,17 @@ def _errors(tc: float, length: float, seeds, rate: float = 10.0):
 def _crb(tc: float, length: float, rate: float = 10.0) -> tuple[float, float]:
     """Relative sd of sigma and Tc at the Cramer-Rao bound (Whittle information)."""
     truth = _gm_truth(tc)
-    sigma = truth.gauss_markov[0][0]
-    nsamp = int(round(length * tc * rate))
-    spb = max(1, math.ceil(nsamp / MAX_BLOCKS))
-    pg = sp._Periodogram(
-        BlockMeans(
-            axis="gyro_x", tau0=1 / rate, samples_per_block=spb, segments=(np.zeros(nsamp // spb),)
-        )
-    )
-    h = 1e-4
-    cols = [
-        N_WHITE**2 * pg.base["noise_density"],
-        sigma**2 * pg.gm(tc),
-        sigma**2 * (pg.gm(tc * math.exp(h)) - pg.gm(tc * math.exp(-h))) / (2 * h),
-    ]
-    jac = np.column_stack(cols) / (cols[0] + cols[1])[:, None]
-    cov = np.linalg.inv(jac.T @ jac)
-    return 0.5 * math.sqrt(cov[1, 1]), math.sqrt(cov[2, 2])
+    n = int(round(length * tc * rate))
+    return sp.gm_cramer_rao(n, 1 / rate, N_WHITE, truth.gauss_markov[0][0], tc)
+
+
+def test_cramer_rao_bound_of_a_noise_free_gm_is_the_ou_information():
+    # with negligible white noise and blocks of Tc/70 the bound on Tc is within 4 % of
+    # sqrt(2 Tc / T), the Fisher information of a continuously observed OU process for 1/Tc
+    # being T Tc / 2 (coarser blocks lose more: 12 % at Tc/20, 54 % at Tc/5)
+    _, sd_tc = sp.gm_cramer_rao(100_000, 0.1, 1e-9, 1.0, 50.0)  # 200 Tc, blocks of 0.7 s
+    assert sd_tc == pytest.approx(math.sqrt(2 / 200), rel=0.06)
+    assert sd_tc > math.sqrt(2 / 200)
 
 
 def test_gm_at_100_tc_is_near_the_cramer_rao_bound():

@@ -56,12 +56,12 @@ import numpy as np
 import scipy.optimize
 import scipy.special
 
-from ..allan.blocks import BlockMeans
+from ..allan.blocks import MAX_BLOCKS, BlockMeans
 from ..stats import chi2_quantile
 from .bias_model import RANDOM_WALK_WORDS
 from .coefficients import Z_KEEP
 
-__all__ = ["SpectralFit", "spectral_fit", "MIN_BLOCKS", "NU_MAX"]
+__all__ = ["SpectralFit", "spectral_fit", "gm_cramer_rao", "MIN_BLOCKS", "NU_MAX"]
 
 #: Fewest block means (over all segments) the likelihood is used with.
 MIN_BLOCKS = 512
@@ -569,3 +569,29 @@ def spectral_fit(
         tc_ci=tc_ci,
         gm_null=gm_null,
     )
+
+
+def gm_cramer_rao(
+    n_samples: int, tau0: float, noise_density: float, sigma: float, tc: float
+) -> tuple[float, float]:
+    """Relative sd of sigma and of Tc at the Cramer-Rao bound of white noise N plus one GM,
+    from the Whittle information sum_j (d ln E I_j)(d ln E I_j)' of (N^2, sigma^2, ln Tc)
+    over the block means of a log of ``n_samples`` (the exact likelihood's to O(1/n))."""
+    spb = max(1, math.ceil(n_samples / MAX_BLOCKS))
+    pg = _Periodogram(
+        BlockMeans(
+            axis="gyro_x",
+            tau0=tau0,
+            samples_per_block=spb,
+            segments=(np.zeros(n_samples // spb),),
+        )
+    )
+    h = 1e-4
+    cols = [
+        noise_density**2 * pg.base["noise_density"],
+        sigma**2 * pg.gm(tc),
+        sigma**2 * (pg.gm(tc * math.exp(h)) - pg.gm(tc * math.exp(-h))) / (2 * h),
+    ]
+    jac = np.column_stack(cols) / (cols[0] + cols[1])[:, None]
+    cov = np.linalg.inv(jac.T @ jac)
+    return 0.5 * math.sqrt(cov[1, 1]), math.sqrt(cov[2, 2])
