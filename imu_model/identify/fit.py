@@ -200,8 +200,9 @@ def fit_curve(
         "auto" the bias model and the GM's sigma and Tc (profile-likelihood intervals) then
         come from their Whittle likelihood (:mod:`imu_model.identify.spectral`, nearly
         efficient; the Allan curve's longest taus hold few EDF), and the curve fit gives the
-        other terms with that GM held fixed.  Without them (a curve table, an old analysis
-        file, fewer than ``MIN_BLOCKS``) the curve fit decides as described above.
+        other terms with that GM held fixed.  The likelihood reads the whole log: ``min_tau``
+        and ``max_tau`` limit the curve fit only.  Without block means (a curve table, an
+        old analysis file, fewer than ``MIN_BLOCKS``) the curve fit decides as above.
 
     Returns
     -------
