@@ -265,6 +265,8 @@ def summarise(records: list[dict]) -> list[dict]:
             return float(np.median([abs(r[key] / true(r) - 1.0) for r in rs])) if rs else np.nan
 
         def cover(key, true, rs=rs):
+            if not rs:
+                return np.nan
             return float(np.mean([key in r and r[key][0] <= true(r) <= r[key][1] for r in rs]))
 
         def share(pred, rs=rs):
@@ -284,6 +286,8 @@ def summarise(records: list[dict]) -> list[dict]:
                 "sigma_err": err("sigma", lambda r: r["sigma_true"]),
                 "sigma_err_found": err_found("sigma", lambda r: r["sigma_true"]),
                 "sigma_cover": cover("sigma_ci", lambda r: r["sigma_true"]),
+                "sigma_cover_found": cover("sigma_ci", lambda r: r["sigma_true"], found),
+                "tc_cover_found": cover("tc_ci", lambda r: r["tc"], found),
                 "tc_err": err("tc_fit", lambda r: r["tc"]),
                 "tc_err_found": err_found("tc_fit", lambda r: r["tc"]),
                 "tc_cover": cover("tc_ci", lambda r: r["tc"]),
@@ -314,7 +318,8 @@ def print_table(rows: list[dict]) -> list[str]:
     print(
         "median |rel. error| over all seeds (a GM not found, i.e. modelled as a random walk,"
         " counts 100 %) and over the seeds that found it (|found); cover = 95 % interval"
-        " covers the truth; CRB = median |error| at the Cramer-Rao bound of this sensor"
+        " covers the truth (a GM not found is a miss; |fnd: among the seeds that found it);"
+        " CRB = median |error| at the Cramer-Rao bound of this sensor"
         " (white noise included); ideal = the AR(1) MLE of the noise-free GM (its bound is"
         " 0.674 sqrt(2 Tc/T)); ADEV ok = share of the fully fitted seeds (nA) whose model ADEV"
         f" is within x{ADEV_LIMIT:g} of the truth at every fitted tau; auto = share of seeds"
@@ -322,7 +327,8 @@ def print_table(rows: list[dict]) -> list[str]:
     )
     head = (
         f"{'Tc s':>6s} {'T/Tc':>5s} {'n':>4s} {'found':>5s} | {'sig err':>7s} {'|found':>6s}"
-        f" {'cover':>5s} {'CRB':>5s} {'ideal':>5s} | {'Tc err':>6s} {'|found':>6s} {'cover':>5s}"
+        f" {'cover':>5s} {'|fnd':>4s} {'CRB':>5s} {'ideal':>5s} | {'Tc err':>6s} {'|found':>6s}"
+        f" {'cover':>5s} {'|fnd':>4s}"
         f" {'CRB':>5s} {'ideal':>5s} | {'nA':>3s} {'ADEV':>4s} | {'GM':>4s} {'RW':>4s} {'B':>4s}"
     )
     print(head)
@@ -353,8 +359,9 @@ def print_table(rows: list[dict]) -> list[str]:
         print(
             f"{r['tc']:6g} {r['length']:5g} {r['n']:4d} {pc(r['found'], 4)} |"
             f" {pe(r['sigma_err'], 6)} {pe(r['sigma_err_found'])} {pc(r['sigma_cover'], 4)}"
-            f" {pe(r['crb_sigma'], 4)} {pe(r['ideal_sigma'], 4)} |"
+            f" {pc(r['sigma_cover_found'], 3)} {pe(r['crb_sigma'], 4)} {pe(r['ideal_sigma'], 4)} |"
             f" {pe(r['tc_err'])} {pe(r['tc_err_found'])} {pc(r['tc_cover'], 4)}"
+            f" {pc(r['tc_cover_found'], 3)}"
             f" {pe(r['crb_tc'], 4)} {pe(r['ideal_tc'], 4)} |"
             f" {r['n_full']:3d} {pc(r['adev_ok'], 3)} |"
             f" {pc(r['auto_gm'], 3)} {pc(r['auto_rw'], 3)} {pc(r['auto_flicker'], 3)}" + flag
