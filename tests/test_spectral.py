@@ -230,3 +230,25 @@ def test_block_means_in_and_out_of_core_agree(tmp_path):
     y = log.column("gyro_x")
     np.testing.assert_allclose(a.segments[0], y[: 4 * (n // 4)].reshape(-1, 4).mean(axis=1))
     np.testing.assert_allclose(b.segments[0], a.segments[0], rtol=0, atol=1e-18)
+
+
+def test_random_walk_the_curve_cannot_confirm_is_held_from_the_likelihood():
+    # a 5-Tc GM log (Tc = 200 s, 10 Hz, seed 2): the likelihood cannot bound Tc and chooses
+    # a random walk; the curve, which stops at T/5 = Tc, alone drops K (z < 2), so K is held
+    # at the likelihood's value with its interval from the Whittle information
+    n_white, tc = 1e-3, 200.0
+    sigma = n_white * math.sqrt(20 / (0.721 * tc))
+    terms = NoiseTerms(noise_density=n_white, gauss_markov=((sigma, tc),))
+    log = simulate_log({"gyro_x": terms}, sample_rate_hz=10.0, duration_s=5 * tc, rng=2)
+    curves = allan_curves(log, estimators=("overlapping",))
+    curve, bm = curves.get("gyro_x", "overlapping"), curves.blocks["gyro_x"]
+    assert fit_curve(curve, gauss_markov=0).coefficients.bias_random_walk is None
+    spec = sp.spectral_fit(bm)
+    assert spec.terms == ("bias_random_walk",)
+    co = fit_curve(curve, gauss_markov="auto", blocks=bm).coefficients
+    k = co.bias_random_walk
+    assert k.value == pytest.approx(math.sqrt(spec.values["bias_random_walk"]), rel=1e-12)
+    assert k.ci95[0] < k.value < k.ci95[1]
+    assert co.diagnostics["bias_model"] == "random-walk"
+    # the random walk the GM looks like over the log: K^2 = 2 sigma^2 / Tc within 2x
+    assert k.value == pytest.approx(sigma * math.sqrt(2 / tc), rel=1.0)

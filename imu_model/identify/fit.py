@@ -331,28 +331,46 @@ def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> S
     if "gauss_markov" not in spec.terms:
         if spec.gm_null:
             null["gauss_markov[0]"] = spec.gm_null
-        return fit_problem(prob, active, null, 0)
-    prob.fix_gm(spec.values["gm_sigma2"], spec.values["gm_tc"])
-    keep = []
-    for t in active:
-        if t in ("bias_instability", "bias_random_walk") and t not in spec.terms:
-            null[t] = (
-                f"not in the bias model the likelihood of the block means chose ({spec.model};"
-                " the reason is fit.bias_model_reason)"
-            )
-            continue
-        keep.append(t)
-    return fit_problem(prob, keep, null, 0)
+        keep = list(active)
+    else:
+        prob.fix_gm(spec.values["gm_sigma2"], spec.values["gm_tc"])
+        keep = []
+        for t in active:
+            if t in ("bias_instability", "bias_random_walk") and t not in spec.terms:
+                null[t] = (
+                    f"not in the bias model the likelihood of the block means chose"
+                    f" ({spec.model}; the reason is fit.bias_model_reason)"
+                )
+                continue
+            keep.append(t)
+    sel = fit_problem(prob, keep, null, 0)
+    # a bias term of the chosen model that the curve's few long-tau EDF cannot confirm (K of a
+    # GM modelled as a random walk on a 5-Tc log) is held at the likelihood's value: the
+    # block means see the whole log, the curve stops at T/5
+    lost = [
+        t
+        for t in ("bias_instability", "bias_random_walk")
+        if t in spec.terms and t in keep and t not in sel.active and spec.values.get(t, 0) > 0
+    ]
+    if lost:
+        for t in lost:
+            prob.fix_term(t, spec.values[t])
+            null.pop(t, None)
+        prob.weighting = "gls"
+        prob.model_error = 0.0
+        sel = fit_problem(prob, [t for t in keep if t not in lost], null, 0)
+    return sel
 
 
 def _spectral_label(prob: Problem, sel: Selected) -> str:
     """The bias model of a fit beside the block-means likelihood (its fixed GM included)."""
-    has_b = "bias_instability" in sel.active
+    terms = set(sel.active) | set(prob.fixed_terms)
+    has_b = "bias_instability" in terms
     if prob.fixed_gm is not None:
         return "flicker+gauss-markov" if has_b else "gauss-markov"
     if has_b:
         return "flicker"
-    return "random-walk" if "bias_random_walk" in sel.active else "white"
+    return "random-walk" if "bias_random_walk" in terms else "white"
 
 
 def _finish(
@@ -378,8 +396,10 @@ def _finish(
         joint = joint_covariance(prob, active, tcs, th, chol, inflate)
         cov_th = joint[: len(names), : len(names)]
     parts = {n: x[:, i] * th[i] for i, n in enumerate(names)}
+    for t, v in prob.fixed_terms.items():
+        parts[t] = v * prob.bases[t]
     if prob.fixed_gm is not None:
-        parts[f"gm{len(tcs)}"] = prob.offset
+        parts[f"gm{len(tcs)}"] = prob.gm_offset
     ranges = tau_ranges(prob.tau, parts, model) if parts else {}
     est: dict[str, Estimate] = {}
     for i, t in enumerate(active):
@@ -421,6 +441,15 @@ def _finish(
                     ),
                 )
             )
+    for t, v in prob.fixed_terms.items():
+        # a term of the block-means likelihood, with its interval from the Whittle information
+        lo, hi = chi2_interval(v, spec.variances.get(t, 0.0))
+        est[t] = Estimate(
+            value=math.sqrt(v),
+            ci95=(math.sqrt(lo), math.sqrt(hi)),
+            unit=term_unit(axis, t),
+            tau_range=ranges[t],
+        )
     if prob.fixed_gm is not None:
         # the GM of the block-means likelihood, with its profile-likelihood intervals
         sd, tc = prob.fixed_gm

@@ -266,13 +266,23 @@ class Problem:
         #: (sigma, Tc) of a Gauss-Markov term identified from the block means
         #: (:mod:`~imu_model.identify.spectral`) and held fixed, or None.
         self.fixed_gm: tuple[float, float] | None = None
+        #: {term: squared coefficient} of IEEE 952 terms held fixed the same way.
+        self.fixed_terms: dict[str, float] = {}
         self.offset = np.zeros(self.y.size)
+        self.gm_offset = np.zeros(self.y.size)
 
     def fix_gm(self, sigma2: float, tc: float) -> None:
         """Hold a GM term fixed: its curve is subtracted from the data, its scatter is in the
         covariance of the estimates."""
         self.fixed_gm = (math.sqrt(sigma2), tc)
-        self.offset = sigma2 * self.gm_basis(tc)
+        self.gm_offset = sigma2 * self.gm_basis(tc)
+        self.offset = self.offset + self.gm_offset
+        self.y = self.data - self.offset
+
+    def fix_term(self, term: str, theta: float) -> None:
+        """Hold an IEEE 952 term fixed at the squared coefficient ``theta`` (as :meth:`fix_gm`)."""
+        self.fixed_terms[term] = theta
+        self.offset = self.offset + theta * self.bases[term]
         self.y = self.data - self.offset
 
     def gm_basis(self, tc: float) -> np.ndarray:
@@ -284,6 +294,7 @@ class Problem:
 
     def noise_terms(self, terms: list[str], tcs: list[float], th: np.ndarray) -> NoiseTerms:
         kw = {t: math.sqrt(max(v, 0.0)) for t, v in zip(terms, th[: len(terms)], strict=True)}
+        kw.update({t: math.sqrt(v) for t, v in self.fixed_terms.items()})
         gm = tuple(
             (math.sqrt(max(v, 0.0)), tc)
             for v, tc in zip(th[len(terms) :], tcs, strict=True)
@@ -307,7 +318,7 @@ class Problem:
 
     def factor(self, terms, tcs, th) -> np.ndarray:
         """Cholesky factor of the weights: full covariance (GLS) or its diagonal only."""
-        if not np.any(th > 0) and self.fixed_gm is None:
+        if not np.any(th > 0) and self.fixed_gm is None and not self.fixed_terms:
             return np.diag(np.sqrt(self.var0))
         c = self.covariance(terms, tcs, th)
         if self.weighting == "diagonal" or self.fallback:

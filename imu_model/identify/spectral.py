@@ -148,7 +148,9 @@ class SpectralFit:
     sigma_ci: tuple[float, float] | None = None
     tc_ci: tuple[float, float] | None = None
     gm_null: str | None = None
-    extra: dict = field(default_factory=dict)
+    #: Variance of each squared coefficient of ``values`` (N^2, B^2, K^2, gm_sigma2) from the
+    #: Whittle information at the estimate, Tc held (for the intervals of held terms).
+    variances: dict[str, float] = field(default_factory=dict)
 
 
 class _Periodogram:
@@ -535,6 +537,7 @@ def spectral_fit(
         else:
             notes.append(f"its random-walk limit is worse by {rise:.1f} in 2 ln L")
     values = m.unscale(u, tc)
+    variances = _variances(pg, m, values, tc)
     sigma_ci = tc_ci = None
     if "gauss_markov" in best:
         tc_ci = _tc_interval(pg, m, nll, tc)
@@ -568,7 +571,25 @@ def spectral_fit(
         sigma_ci=sigma_ci,
         tc_ci=tc_ci,
         gm_null=gm_null,
+        variances=variances,
     )
+
+
+def _variances(pg: _Periodogram, m: _Model, values: dict, tc) -> dict[str, float]:
+    """Diagonal of the inverse Whittle information sum_j X_ja X_jb / E I_j^2 of the squared
+    coefficients at the estimate (Tc held)."""
+    names = list(m.lin) + (["gm_sigma2"] if m.has_gm else [])
+    cols = [pg.base[t] for t in m.lin] + ([pg.gm(tc)] if m.has_gm else [])
+    x = np.column_stack(cols)
+    f = x @ np.array([values[n] for n in names])
+    xw = x / f[:, None]
+    info = xw.T @ xw
+    d = np.sqrt(np.clip(np.diag(info), 1e-300, None))
+    try:
+        cov = np.linalg.inv(info / np.outer(d, d)) / np.outer(d, d)
+    except np.linalg.LinAlgError:
+        return {}
+    return {n: float(max(cov[i, i], 0.0)) for i, n in enumerate(names)}
 
 
 def gm_cramer_rao(
