@@ -109,7 +109,7 @@ from .gls import (
     select_points,
     tau_ranges,
 )
-from .spectral import spectral_fit
+from .spectral import bias_label, spectral_fit
 
 __all__ = ["identify", "fit_curve", "CurveFit", "METHODS", "BIAS_MODELS"]
 
@@ -365,12 +365,9 @@ def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> S
 def _spectral_label(prob: Problem, sel: Selected) -> str:
     """The bias model of a fit beside the block-means likelihood (its fixed GM included)."""
     terms = set(sel.active) | set(prob.fixed_terms)
-    has_b = "bias_instability" in terms
     if prob.fixed_gm is not None:
-        return "flicker+gauss-markov" if has_b else "gauss-markov"
-    if has_b:
-        return "flicker"
-    return "random-walk" if "bias_random_walk" in terms else "white"
+        terms.add("gauss_markov")
+    return bias_label(terms)
 
 
 def _finish(

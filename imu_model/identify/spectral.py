@@ -61,7 +61,7 @@ from ..stats import chi2_quantile
 from .bias_model import RANDOM_WALK_WORDS
 from .coefficients import Z_KEEP
 
-__all__ = ["SpectralFit", "spectral_fit", "gm_cramer_rao", "MIN_BLOCKS", "NU_MAX"]
+__all__ = ["SpectralFit", "spectral_fit", "bias_label", "gm_cramer_rao", "MIN_BLOCKS", "NU_MAX"]
 
 #: Fewest block means (over all segments) the likelihood is used with.
 MIN_BLOCKS = 512
@@ -372,7 +372,8 @@ class _Model:
         return float(vals[k]), us[k], float(grid[k])
 
 
-def _label(terms) -> str:
+def bias_label(terms) -> str:
+    """The bias model (one of ``BIAS_MODELS``) of a set of bias terms."""
     has_gm = "gauss_markov" in terms
     has_b = "bias_instability" in terms
     if has_gm:
@@ -561,7 +562,7 @@ def spectral_fit(
         + (f"; {'; '.join(notes)}" if notes else "")
     )
     return SpectralFit(
-        model=_label(best),
+        model=bias_label(best),
         terms=best,
         values=values,
         reason=reason,
