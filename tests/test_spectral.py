@@ -252,3 +252,24 @@ def test_random_walk_the_curve_cannot_confirm_is_held_from_the_likelihood():
     assert co.diagnostics["bias_model"] == "random-walk"
     # the random walk the GM looks like over the log: K^2 = 2 sigma^2 / Tc within 2x
     assert k.value == pytest.approx(sigma * math.sqrt(2 / tc), rel=1.0)
+
+
+def test_a_numerical_failure_of_the_likelihood_falls_back_to_the_curve(monkeypatch):
+    import imu_model.identify.fit as fit_mod
+    from imu_model.exceptions import DataQualityWarning
+
+    def boom(*args, **kwargs):
+        raise FloatingPointError("overflow in the test")
+
+    log = simulate_log({"gyro_x": _gm_truth(5.0)}, sample_rate_hz=10.0, duration_s=1000.0, rng=3)
+    curves = allan_curves(log, estimators=("overlapping",))
+    monkeypatch.setattr(fit_mod, "spectral_fit", boom)
+    with pytest.warns(DataQualityWarning, match="likelihood of the block means failed"):
+        co = fit_curve(
+            curves.get("gyro_x", "overlapping"), gauss_markov="auto", blocks=curves.blocks["gyro_x"]
+        ).coefficients
+    assert "bias_likelihood" not in co.diagnostics
+    # exactly the curve route's result
+    plain = fit_curve(curves.get("gyro_x", "overlapping"), gauss_markov="auto").coefficients
+    assert co.diagnostics["bias_model"] == plain.diagnostics["bias_model"]
+    assert co.noise_density.value == plain.noise_density.value

@@ -264,12 +264,21 @@ def fit_curve(
             warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
     spec = None
     if blocks is not None and n_gm == 1:
-        spec = spectral_fit(
-            blocks,
-            candidates=tuple(t for t in SPECTRAL_TERMS if t == "gauss_markov" or t in terms),
-            force_gm=not choose,
-            random_walk="bias_random_walk" in terms,
-        )
+        try:
+            spec = spectral_fit(
+                blocks,
+                candidates=tuple(t for t in SPECTRAL_TERMS if t == "gauss_markov" or t in terms),
+                force_gm=not choose,
+                random_walk="bias_random_walk" in terms,
+            )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # a numerical failure of the likelihood, not bad input: the curve route decides
+            msg = (
+                f"the likelihood of the block means failed numerically ({exc}); the bias model"
+                " comes from the Allan curve alone (please report it)"
+            )
+            warn.append(msg)
+            warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
     if spec is not None:
         sel = _spectral_selection(prob, spec, active, null)
         bias = (_spectral_label(prob, sel), spec.reason) if choose else None

@@ -450,7 +450,10 @@ def _sigma_interval(m: _Model, nll0: float, u0: np.ndarray, tc0: float) -> tuple
         for _ in range(24):
             cur = prev + side * step
             if prof(cur) > 0:
-                end = scipy.optimize.brentq(prof, min(prev, cur), max(prev, cur), xtol=2e-3)
+                try:
+                    end = scipy.optimize.brentq(prof, min(prev, cur), max(prev, cur), xtol=2e-3)
+                except ValueError:  # the profile is not below the level at prev after all
+                    end = cur
                 break
             prev = cur
         ends.append(math.exp(prev if end is None else end))
