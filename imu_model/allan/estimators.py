@@ -209,15 +209,24 @@ def averaging_factors(
     return ms
 
 
-def phase(y: np.ndarray, tau0: float) -> np.ndarray:
+def phase(y: np.ndarray, tau0: float, *, out: np.ndarray | None = None) -> np.ndarray:
     """Phase x (N = M + 1 points, x_0 = 0) of rate samples, both means removed.
 
     Removing them is an exact invariance of every second difference and keeps
-    float64 precise on long, biased logs (docs/theory.md §2.3).
+    float64 precise on long, biased logs (docs/theory.md §2.3).  ``out`` (float64,
+    contiguous, at least M + 1 elements) receives it: its first M + 1 elements are
+    returned, so a caller of many curves of one length writes no new pages.
     """
     y = np.ascontiguousarray(y, dtype=np.float64).view()
     y.flags.writeable = False  # one compiled variant for logs (read-only) and arrays alike
-    x = np.empty(y.shape[0] + 1)
+    if out is None:
+        x = np.empty(y.shape[0] + 1)
+    elif out.dtype != np.float64 or out.ndim != 1 or out.shape[0] <= y.shape[0]:
+        raise InputError(
+            f"out must be a 1-d float64 array of at least {y.shape[0] + 1} elements", param="out"
+        )
+    else:
+        x = out[: y.shape[0] + 1]
     # (y - mean), the cumulative sum and the scaling in one compiled pass (the same doubles
     # as numpy's three); the means stay numpy's pairwise sums
     phase_into(y, float(y.mean()), float(tau0), x)
@@ -315,6 +324,7 @@ def allan_variances(
     estimators: Sequence[str] = ("overlapping", "modified"),
     segments: Sequence[tuple[int, int]] | None = None,
     check_finite: bool = True,
+    phase_buffer: np.ndarray | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Allan variances of one rate series at given averaging factors, without intervals.
 
@@ -333,6 +343,9 @@ def allan_variances(
         Refuse NaN and infinity in ``y``.  False skips that pass over the data, for
         callers that produced or checked ``y`` themselves (with a non-finite value the
         results are then NaN, never an error).
+    phase_buffer : ndarray, optional
+        Float64 workspace of at least M + 1 elements for the phase of each segment
+        (see :func:`phase`), for a caller that computes many curves of one length.
 
     Returns
     -------
@@ -353,16 +366,20 @@ def allan_variances(
                 f"the data hold {bad.size} non-finite values (first at sample {bad[0]});"
                 " remove or repair them"
             )
-    return _pooled(y, ms, tau0, est, _check_segments(segments, y.shape[0]))
+    segs = _check_segments(segments, y.shape[0])
+    return _pooled(y, ms, tau0, est, segs, buffer=phase_buffer)
 
 
-def _pooled(y, ms, tau0, est, segments, known: tuple[int, np.ndarray] | None = None):
+def _pooled(y, ms, tau0, est, segments, known: tuple[int, np.ndarray] | None = None, buffer=None):
     """:func:`allan_variances` of checked input; ``known`` = (segment index, its phase)."""
     totals = {e: (np.zeros(ms.shape[0]), np.zeros(ms.shape[0], dtype=np.int64)) for e in est}
     for i, (a, b) in enumerate(segments):
         if b - a < 2:
             continue
-        x = known[1] if known is not None and known[0] == i else phase(y[a:b], tau0)
+        if known is not None and known[0] == i:
+            x = known[1]
+        else:
+            x = phase(y[a:b], tau0, out=buffer)
         for e, (s, n) in _sums(x, ms, est).items():
             totals[e][0][:] += s
             totals[e][1][:] += n

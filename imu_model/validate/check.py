@@ -71,6 +71,7 @@ report says the axis can then detect only large changes.
 from __future__ import annotations
 
 import math
+import threading
 import zlib
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -297,29 +298,41 @@ def _draw_curves(
     children = rng.spawn(runs)
     ramp_t = (np.arange(n) + 0.5) * models[0].dt
     out = [np.empty((runs, g.shape[0])) for g in grids]
+    # each worker thread draws into its own column and phase buffers, used by one run at a
+    # time: no new pages per simulated curve (at 720 000 samples a fresh array costs as
+    # much in page faults as the phase pass itself)
+    local = threading.local()
 
-    def draw(r: int) -> list[np.ndarray]:
-        gen = children[r]
-        cols = []
-        for spec, m in zip(specs, models, strict=True):
-            f = {
-                g: math.exp(spec.uncertainty.get(g, 0.0) * gen.standard_normal())
-                for g in TERM_GROUPS
-            }
-            rw = m.is_random_walk
-            amp = np.where(rw, f["random_walk"], f["gauss_markov"])
-            col = m.draw_into(gen, np.empty(n), white_scale=f["white"], state_scale=amp)
-            if spec.rate_ramp:
-                col += spec.rate_ramp * ramp_t
-            cols.append(col)
-        return cols
+    def buffers() -> tuple[np.ndarray, np.ndarray]:
+        if not hasattr(local, "col"):
+            local.col, local.phase = np.empty(n), np.empty(n + 1)
+        return local.col, local.phase
+
+    def draw(gen: np.random.Generator, spec: AxisSpec, m: DiscreteAxisModel, col) -> np.ndarray:
+        f = {g: math.exp(spec.uncertainty.get(g, 0.0) * gen.standard_normal()) for g in TERM_GROUPS}
+        amp = np.where(m.is_random_walk, f["random_walk"], f["gauss_markov"])
+        m.draw_into(gen, col, white_scale=f["white"], state_scale=amp)
+        if spec.rate_ramp:
+            col += spec.rate_ramp * ramp_t
+        return col
 
     def one_run(r: int) -> list[np.ndarray]:
+        gen = children[r]
+        col, x = buffers()
+        # the axes in order from the run's one generator, each reduced before the next is
+        # drawn (the same stream as drawing them all first); a simulated column is finite
+        # by construction (and a non-finite AVAR is refused below), so it is not re-checked
         return [
             allan_variances(
-                col, grids[a], tau0=models[0].dt, estimators=(estimator,), segments=segments
+                draw(gen, spec, m, col),
+                grids[a],
+                tau0=models[0].dt,
+                estimators=(estimator,),
+                segments=segments,
+                check_finite=False,
+                phase_buffer=x,
             )[estimator][0]
-            for a, col in enumerate(draw(r))
+            for a, (spec, m) in enumerate(zip(specs, models, strict=True))
         ]
 
     with ThreadPoolExecutor(max_workers=workers()) as pool:
@@ -329,6 +342,33 @@ def _draw_curves(
             if progress is not None:
                 progress("validate: simulating the model", (r + 1) / runs)
     return out
+
+
+def _null_key(axis: str, mid: np.ndarray, delta: np.ndarray) -> tuple:
+    return (axis, mid.tobytes(), delta.tobytes())
+
+
+def _add_null_draws(simulation: ModelSimulation, axes, zones) -> None:
+    """The null draws of T of each axis and dead zone ``(mid, delta, Ls)`` the simulation lacks.
+
+    Each is seeded by the axis name (the same simulation always gives the same verdict), so
+    the axes are drawn side by side, one per core (numpy releases the GIL in the draws and
+    the array arithmetic); the results are those of one thread.
+    """
+    todo = {}
+    for a, (mid, delta, Ls) in zip(axes, zones, strict=True):
+        key = _null_key(a, mid, delta)
+        if key not in simulation.null_draws and key not in todo:
+            todo[key] = (Ls, delta, mid, zlib.crc32(a.encode()))
+    if not todo:
+        return
+    with ThreadPoolExecutor(max_workers=min(workers(), len(todo))) as pool:
+        futures = {
+            key: pool.submit(null_draws, Ls, delta, mid, seed=seed)
+            for key, (Ls, delta, mid, seed) in todo.items()
+        }
+        for key, fut in futures.items():
+            simulation.null_draws[key] = fut.result()
 
 
 def _check_options(runs, alpha, tolerance, estimator) -> tuple[int, float, float]:
@@ -494,12 +534,11 @@ def validate_log(
     alpha_axis = 1.0 - (1.0 - alpha) ** (1.0 / len(axes))
     z_env = float(normal_isf(alpha_axis / 2.0))
     results: dict[str, AxisValidation] = {}
-    for a, g, la, sa, m in zip(axes, grids, log_avar, sims, models, strict=True):
-        spec = specs[a]
+    prepared = []
+    for a, g, la, sa in zip(axes, grids, log_avar, sims, strict=True):
         # the dead zone on ln AVAR per tau, [low, high] about the simulated centre: as a
         # shifted symmetric zone (mid +- delta) for the statistic
-        low, high = spec.dead_zone_bounds(g * tau0, tolerance)
-        mid, delta = (high + low) / 2.0, (high - low) / 2.0
+        low, high = specs[a].dead_zone_bounds(g * tau0, tolerance)
         with np.errstate(divide="ignore"):
             L = np.log(la)
             Ls = np.log(sa)
@@ -507,6 +546,12 @@ def validate_log(
             raise InputError(
                 f"{a}: the Allan variance is zero or undefined at some tau (a constant channel?)"
             )
+        prepared.append((low, high, (high + low) / 2.0, (high - low) / 2.0, L, Ls))
+    _add_null_draws(simulation, axes, [(p[2], p[3], p[5]) for p in prepared])
+    for a, g, la, sa, m, (low, high, mid, delta, L, Ls) in zip(
+        axes, grids, log_avar, sims, models, prepared, strict=True
+    ):
+        spec = specs[a]
         c = Ls.mean(axis=0)
         s = Ls.std(axis=0, ddof=1)
         s = np.where(s > 0, s, np.finfo(float).tiny)
@@ -518,11 +563,8 @@ def validate_log(
         z = beyond_dead_zone(L - c - mid, delta) / scale
         T = float(np.mean(z**2))
         T_null = null_statistics(Ls, delta, mid)
-        ck = (a, mid.tobytes(), delta.tobytes())
-        if ck not in simulation.null_draws:
-            # seeded by the axis name: the same simulation always gives the same verdict
-            simulation.null_draws[ck] = null_draws(Ls, delta, mid, seed=zlib.crc32(a.encode()))
-        p, p_emp, crit, na, nb = p_value_of(T, simulation.null_draws[ck], T_null, alpha_axis)
+        draws = simulation.null_draws[_null_key(a, mid, delta)]
+        p, p_emp, crit, na, nb = p_value_of(T, draws, T_null, alpha_axis)
         passed = crit >= T  # T at or below the critical value: the same as p >= alpha_axis
         lo = c + low - z_env * scale
         hi = c + high + z_env * scale
