@@ -19,31 +19,62 @@ import numpy as np
 
 from .terms import POWER_LAW_KINDS, NoiseTerms
 
+#: 1/k! for the Taylor series of the remainders (k < 64).
+_INV_FACTORIAL = np.array([1.0 / math.factorial(k) for k in range(64)])
+#: Relative truncation error of the remainder's series (below half an ulp).
+_SERIES_TOL = 2.0**-56
+
+
+@lru_cache(maxsize=512)
+def _series_terms(n: int, ymax: float) -> int:
+    """Terms of sum_i (-y)^i / (n + i)! for |y| <= ymax (< 2) below _SERIES_TOL relative to
+    the first term 1/n! (the tail is smaller than its first term: ymax/(n + i) < 1)."""
+    term, i = 1.0, 0
+    while term > _SERIES_TOL or i == 0:
+        i += 1
+        term *= ymax / (n + i)
+    return i + 1
+
+
+def _remainder_series(y: np.ndarray, n: int) -> np.ndarray:
+    """E_n(y) = (-y)^n sum_i (-y)^i / (n + i)! for |y| < 2, by Horner with the terms needed."""
+    ymax = float(np.max(np.abs(y))) if y.size else 0.0
+    # the term count depends on max |y| only through a coarse bound (cache-friendly)
+    k = _series_terms(n, min(2.0, math.ldexp(1.0, math.frexp(ymax)[1])) if ymax > 0 else 0.0)
+    z = -y
+    coef = _INV_FACTORIAL[n : n + k]
+    acc = np.full(y.shape, coef[-1])
+    for c in coef[-2::-1]:
+        acc *= z
+        acc += c
+    return acc * z**n
+
 
 def expm_remainder(y, n: int) -> np.ndarray:
-    """E_n(y) = exp(-y) - sum_{j<n} (-y)^j / j!  (Taylor remainder), accurate for small y too."""
+    """E_n(y) = exp(-y) - sum_{j<n} (-y)^j / j!  (Taylor remainder), accurate for small y too.
+
+    For |y| < 2 the series of the remainder itself (Horner, as many terms as max |y| needs
+    for full precision), beyond it exp(-y) less the polynomial (no cancellation there for
+    the n <= 5 the covariance kernels use).
+    """
     y = np.asarray(y, dtype=np.float64)
     if n <= 0:
         return np.exp(-y)
+    a = np.abs(y)
+    small = a < 2.0
+    if small.all():
+        return _remainder_series(y, n)
     out = np.empty_like(y)
-    small = np.abs(y) < 2.0
-    if np.any(small):
-        ys = y[small]
-        term = (-ys) ** n / math.factorial(n)
-        acc = term.copy()
-        for j in range(n + 1, n + 40):
-            term = term * (-ys) / j
-            acc += term
-        out[small] = acc
+    if small.any():
+        out[small] = _remainder_series(y[small], n)
     big = ~small
-    if np.any(big):
-        yb = y[big]
-        poly = np.zeros_like(yb)
-        term = np.ones_like(yb)
-        for j in range(n):
-            poly += term
-            term = term * (-yb) / (j + 1)
-        out[big] = np.exp(-yb) - poly
+    yb = y[big] if not small.any() else y[big]
+    poly = np.zeros_like(yb)
+    term = np.ones_like(yb)
+    for j in range(n):
+        poly += term
+        term = term * (-yb) / (j + 1)
+    out[big] = np.exp(-yb) - poly
     return out
 
 
@@ -241,6 +272,19 @@ class _Rep:
         ]
         self.mom = powers @ self.coef
         self.mom[: self.vanishing] = 0.0
+        self._exp_sums: dict[tuple[bool, float], float] = {}
+
+    def exp_sum(self, from_max: bool, x: float) -> float:
+        """:func:`_exp_sum` at the distances from the last (``from_max``) or the first
+        position, cached per x (a GM's x = tau0/Tc recurs for every pair the filter is in)."""
+        key = (from_max, x)
+        v = self._exp_sums.get(key)
+        if v is None:
+            if len(self._exp_sums) > 256:
+                self._exp_sums.clear()
+            u = self.pos.max() - self.pos if from_max else self.pos - self.pos.min()
+            v = self._exp_sums[key] = _exp_sum(self, u, x)
+        return v
 
 
 @lru_cache(maxsize=4096)
@@ -347,7 +391,9 @@ class Pair:
         y = s[None, :] + so * outer.pos[:, None] + si * inner.center  # (n_outer, n_s)
         h = np.zeros(y.shape)
         far = np.abs(y) > 3.0 * inner.radius if inner.radius > 0 else np.ones(y.shape, dtype=bool)
-        if np.any(far):
+        if np.any(far) and kind == "GM":
+            h[far] = _gm_multipole(inner, si, y[far] * tau0, tau0, tc, nb)
+        elif np.any(far):
             yf = y[far] * tau0
             acc = np.zeros(yf.shape)
             pmax = inner.vanishing + _TAYLOR_TERMS
@@ -377,18 +423,45 @@ class Pair:
         out = np.zeros(s.shape)
         right = s >= self.hi
         if np.any(right):
-            g = _exp_sum(self.r2, self.r2.pos - self.r2.pos.min(), x) * _exp_sum(
-                self.r1, self.r1.pos.max() - self.r1.pos, x
-            )
+            g = self.r2.exp_sum(False, x) * self.r1.exp_sum(True, x)
             out[right] = scale * g * np.exp(-(s[right] - self.hi) * x)
         left = s <= self.lo
         if np.any(left):
             # |t| = -(s + d2 - d1) = (lo - s) + (max d2 - d2) + (d1 - min d1)
-            g = _exp_sum(self.r2, self.r2.pos.max() - self.r2.pos, x) * _exp_sum(
-                self.r1, self.r1.pos - self.r1.pos.min(), x
-            )
+            g = self.r2.exp_sum(True, x) * self.r1.exp_sum(False, x)
             out[left] = scale * (-1.0) ** self.nb * g * np.exp(-(self.lo - s[left]) * x)
         return out
+
+
+def _gm_multipole(inner: _Rep, si: float, yf: np.ndarray, tau0: float, tc: float, nb: int):
+    """The far-field expansion of :meth:`Pair._split` for a unit GM, all orders at once.
+
+    Order p contributes w_p A_{nb-p}(yf), w_p = si^p mu_p (radius tau0)^p / p!, and the GM
+    antiderivative A_j(t) = sgn_j(t) (-Tc^2 (-Tc)^j) E_{3+j}(|t|/Tc) is the plain exponential
+    exp(-|t|/Tc) times a constant wherever 3 + j <= 0: those orders add up to
+    exp(-|t|/Tc) (C_even + sign(t) C_odd) (by the parity of j), and only the first few
+    orders need a Taylor remainder of their own.
+    """
+    a = np.abs(yf) / tc
+    sg = np.sign(yf)
+    scale = inner.radius * tau0
+    even = odd = 0.0
+    acc = np.zeros(yf.shape)
+    for p in range(inner.vanishing, inner.vanishing + _TAYLOR_TERMS):
+        mu = inner.mom[p]
+        if mu == 0.0:
+            continue
+        j = nb - p
+        c = ((si**p) * mu * scale**p / math.factorial(p)) * (-(tc**2) * (-tc) ** j)
+        if 3 + j > 0:
+            acc += (c * sg if j % 2 else c) * expm_remainder(a, 3 + j)
+        elif j % 2:
+            odd += c
+        else:
+            even += c
+    if even or odd:
+        acc += np.exp(-a) * (even + odd * sg)
+    return acc
 
 
 def _exp_sum(rep: _Rep, u: np.ndarray, x: float) -> float:

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..names import check_estimator
+from ._gm_plan import GmPlan
 from ._lattice import (
     DENSE_MAX,
     FLICKER_TAIL,
@@ -136,6 +137,8 @@ class CurveCovariance:
         self._pairs: dict[tuple[int, int], PairNodes] = {}
         self._base: dict[tuple[str, str], np.ndarray] | None = None
         self._gm_cache: dict[float, tuple[np.ndarray, dict]] = {}
+        self._plan: tuple[GmPlan, dict] | None = None
+        self._mean_plan: tuple | None = None
         self._gm_tensors: dict[tuple[float, str | float], np.ndarray] = {}
         self._mean_cache: dict = {}
 
@@ -203,15 +206,34 @@ class CurveCovariance:
             self._base = base
         return self._base
 
+    def _gm_plan(self) -> tuple[GmPlan, dict]:
+        """Every pair's GM nodes (and spikes) recorded once, evaluated together per Tc."""
+        if self._plan is None:
+            plan, where = GmPlan(self.tau0), {}
+            for i in range(self.size):
+                for j in range(i, self.size):
+                    pn = self._pair(i, j)
+                    parts = []
+                    nc = 0
+                    if pn.lattice is not None and pn.lattice[2]:
+                        k0, k1, nc = pn.lattice
+                        parts.append(plan.add_lattice(pn.pair.f1, pn.pair.f2, k0, k1))
+                    parts.append(plan.add(pn.pair, pn.nodes[nc:]))
+                    spikes = plan.add(pn.pair, pn.spikes[0]) if pn.spikes is not None else None
+                    where[(i, j)] = (np.concatenate(parts), spikes)
+            self._plan = (plan, where)
+        return self._plan
+
     def _gm_values(self, tc: float) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]]:
         key = float(tc)
         hit = self._gm_cache.get(key)
         if hit is None:
-            vals = {}
-            for i in range(self.size):
-                for j in range(i, self.size):
-                    pn = self._pair(i, j)
-                    vals[(i, j)] = (pn.gm(tc), self._spike_values(pn, "GM", tc))
+            plan, where = self._gm_plan()
+            r = plan.evaluate(tc)
+            vals = {
+                ij: (r[nodes], None if sp is None else (np.zeros(sp.size), r[sp]))
+                for ij, (nodes, sp) in where.items()
+            }
             if len(self._gm_cache) > 32:
                 self._gm_cache.clear()
             hit = (vals, {})
@@ -246,6 +268,8 @@ class CurveCovariance:
         """Cov(mean_a d~_{i,a}, mean_b d~_{j,b}) for a unit component (d~ = d / sqrt(eta))."""
         key = (kind, float(tc))
         hit = self._mean_cache.get(key)
+        if hit is None and kind == "GM":
+            hit = self._mean_cache[key] = self._gm_mean_cov(float(tc))
         if hit is None:
             n = self.size
             hit = np.zeros((n, n))
@@ -266,6 +290,65 @@ class CurveCovariance:
                     )
             self._mean_cache[key] = hit
         return hit
+
+    def _gm_mean_cov(self, tc: float) -> np.ndarray:
+        """:meth:`_mean_cov` of a unit GM: every pair's pieces (:func:`_gm_piece`) at once."""
+        if self._mean_plan is None:
+            plan = GmPlan(self.tau0)
+            owner, slot, extra, closed = [], [], [], []
+            n = self.size
+            for i in range(n):
+                for j in range(i, n):
+                    for p, op, wp, q, oq, wq in _sum_pieces(
+                        self.estimator, self.m[i], self.n[i], self.m[j], self.n[j]
+                    ):
+                        geo = _piece_geometry(p, op, q, oq)
+                        owner.append(i * n + j)
+                        if geo[0]:  # disjoint supports: the closed form, per Tc below
+                            closed.append((len(owner) - 1, *geo[1:]))
+                            slot.append(-1)
+                            extra.append(0.0)
+                            continue
+                        s = oq - op
+                        if p.length + q.length + abs(s) <= 4 * LATTICE_MAX:
+                            slot.append(int(plan.add_lattice(p, q, s, s)[0]))
+                        else:
+                            slot.append(int(plan.add(_long_pair(p, q, self.tau0), [float(s)])[0]))
+                        extra.append(self.tau0**2 * wp * wq)
+            width = max(len(c[2]) for c in closed) if closed else 1
+            pad = lambda w: list(w) + [1] * (width - len(w))  # noqa: E731 (B_1 = 1)
+            self._mean_plan = (
+                plan,
+                np.array(owner),
+                np.array(slot),
+                np.array(extra),
+                np.array([c[0] for c in closed], dtype=np.int64),
+                np.array([c[1] for c in closed], dtype=np.float64),
+                np.array([pad(c[2]) for c in closed], dtype=np.float64).reshape(-1, width),
+                np.array([pad(c[3]) for c in closed], dtype=np.float64).reshape(-1, width),
+                np.array([c[4] for c in closed], dtype=np.float64),
+                np.array([c[5] for c in closed], dtype=np.float64),
+            )
+        plan, owner, slot, extra, at, gap, wp_, wq_, ap, aq = self._mean_plan
+        vals = np.zeros(owner.shape)
+        lat = slot >= 0
+        if lat.any():
+            vals[lat] = plan.evaluate(tc)[slot[lat]] + extra[lat]
+        if at.size:
+            x = self.tau0 / tc
+            bp, bq = _box_sums(wp_, x), _box_sums(wq_, x)
+            sp = -ap * bp[:, 0]
+            sq = -aq * bq[:, 0]
+            rest_p, rest_q = np.ones(at.shape), np.ones(at.shape)
+            for c in range(1, bp.shape[1]):
+                rest_p = rest_p * bp[:, c]
+                rest_q = rest_q * bq[:, c]
+            rho = math.expm1(-x) ** 2 / x**2
+            vals[at] = self.tau0**2 * rho * np.exp(-(gap - 1) * x) * (sp * rest_p) * (sq * rest_q)
+        n = self.size
+        total = np.bincount(owner, weights=vals, minlength=n * n).reshape(n, n)
+        out = np.triu(total) + np.triu(total, 1).T
+        return out / (np.outer(self.n, self.n) * np.sqrt(np.outer(self.norm, self.norm)))
 
     # -- public -----------------------------------------------------------------
     def mean(self, terms: NoiseTerms) -> np.ndarray:
@@ -461,6 +544,41 @@ def _long_pair(p: Functional, q: Functional, tau0: float) -> Pair:
     )
 
 
+def _piece_geometry(p: Functional, op: int, q: Functional, oq: int):
+    """(disjoint rate supports?, their gap, the box widths of p and of q, the tap a of each)
+    for :func:`_gm_piece`: C(z) = -a z^o B_width(z) prod B_w(z), B_w(z) = (1 - z^w)/(1 - z)."""
+    rate_last, widths, amps = [], [], []
+    for f, o in ((p, op), (q, oq)):
+        (a, t0), (b, t1) = f.taps
+        if b != -a or t1 <= t0:
+            raise AssertionError("a first difference of the angle was expected")
+        width = t1 - t0
+        widths.append((width, *f.boxes))
+        amps.append(a)
+        rate_last.append(o + width - 1 + sum(w - 1 for w in f.boxes))
+    gap = 0
+    disjoint = rate_last[0] < oq or rate_last[1] < op
+    if disjoint:
+        gap = oq - rate_last[0] if rate_last[0] < oq else op - rate_last[1]
+    return disjoint, gap, widths[0], widths[1], amps[0], amps[1]
+
+
+def _box_sums(w: np.ndarray, x: float) -> np.ndarray:
+    """:func:`_box_sum` of an array of widths."""
+    return np.expm1(-w * x) / math.expm1(-x)
+
+
+def _sum_pieces(estimator: str, m1, n1, m2, n2):
+    """The four (p, op, wp, q, oq, wq) cross pieces of :func:`_sum_cov`, compacted."""
+    out = []
+    for p, (wp, _, _) in _sum_parts(estimator, int(m1), int(n1)):
+        p, op = _compact(p)
+        for q, (wq, _, _) in _sum_parts(estimator, int(m2), int(n2)):
+            q, oq = _compact(q)
+            out.append((p, op, wp, q, oq, wq))
+    return out
+
+
 def _gm_piece(
     p: Functional, op: int, wp: float, q: Functional, oq: int, wq: float, tau0: float, tc: float
 ) -> float:
@@ -482,18 +600,12 @@ def _gm_piece(
       tau0^2 w_p w_q.
     """
     x = tau0 / tc
-    rate_last = []
-    sums = []
-    for f, o in ((p, op), (q, oq)):
-        (a, t0), (b, t1) = f.taps
-        if b != -a or t1 <= t0:
-            raise AssertionError("a first difference of the angle was expected")
-        # C(z) = -c(z)/(1 - z) = -a z^o B_m(z) prod B_w(z), B_w(z) = (1 - z^w)/(1 - z)
-        width = t1 - t0
-        sums.append(-a * _box_sum(width, x) * math.prod(_box_sum(w, x) for w in f.boxes))
-        rate_last.append(o + width - 1 + sum(w - 1 for w in f.boxes))
-    if rate_last[0] < oq or rate_last[1] < op:
-        gap = oq - rate_last[0] if rate_last[0] < oq else op - rate_last[1]
+    disjoint, gap, widths_p, widths_q, a_p, a_q = _piece_geometry(p, op, q, oq)
+    if disjoint:
+        sums = [
+            -a * _box_sum(w[0], x) * math.prod(_box_sum(b, x) for b in w[1:])
+            for a, w in ((a_p, widths_p), (a_q, widths_q))
+        ]
         rho = math.expm1(-x) ** 2 / x**2
         return tau0**2 * rho * math.exp(-(gap - 1) * x) * sums[0] * sums[1]
     s = oq - op
