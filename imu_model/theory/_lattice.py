@@ -25,7 +25,7 @@ _INV_FACTORIAL = np.array([1.0 / math.factorial(k) for k in range(64)])
 _SERIES_TOL = 2.0**-56
 
 
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=64)
 def _series_terms(n: int, ymax: float) -> int:
     """Terms of sum_i (-y)^i / (n + i)! for |y| <= ymax (< 2) below _SERIES_TOL relative to
     the first term 1/n! (the tail is smaller than its first term: ymax/(n + i) < 1)."""
@@ -36,39 +36,59 @@ def _series_terms(n: int, ymax: float) -> int:
     return i + 1
 
 
-def _remainder_series(y: np.ndarray, n: int) -> np.ndarray:
-    """E_n(y) = (-y)^n sum_i (-y)^i / (n + i)! for |y| < 2, by Horner with the terms needed."""
-    ymax = float(np.max(np.abs(y))) if y.size else 0.0
-    # the term count depends on max |y| only through a coarse bound (cache-friendly)
-    k = _series_terms(n, min(2.0, math.ldexp(1.0, math.frexp(ymax)[1])) if ymax > 0 else 0.0)
-    z = -y
+#: The series is evaluated in blocks of this many values (its matrix of powers stays small).
+_SERIES_BLOCK = 16384
+
+
+def _remainder_series(y: np.ndarray, n: int, ymax: float) -> np.ndarray:
+    """E_n(y) = (-y)^n sum_i (-y)^i / (n + i)! for |y| < ymax (<= 2).
+
+    The term count depends on n and ymax only, and each value's powers come from one
+    cumulative product and one dot with the coefficients, so a value's result does not
+    depend on the other values of the array (the vectorised and the pair-by-pair
+    covariance routes evaluate the same arguments in different batches).
+    """
+    k = _series_terms(n, ymax)
     coef = _INV_FACTORIAL[n : n + k]
-    acc = np.full(y.shape, coef[-1])
-    for c in coef[-2::-1]:
-        acc *= z
-        acc += c
-    return acc * z**n
+    z = -np.ravel(y)
+    out = np.empty(z.shape)
+    for a in range(0, z.size, _SERIES_BLOCK):
+        zb = z[a : a + _SERIES_BLOCK]
+        p = np.empty((zb.size, k))
+        p[:, 0] = 1.0
+        p[:, 1:] = zb[:, None]
+        np.multiply.accumulate(p, axis=1, out=p)
+        p *= coef
+        out[a : a + zb.size] = p.sum(axis=1) * zb**n
+    return out.reshape(np.shape(y))
+
+
+#: Below this |y| the remainder is summed as its own series; above it exp(-y) less the
+#: polynomial loses at most |y|^j/j! / |E_n(y)| ulps, under 200 for n <= 5 (3e-14 relative).
+_SERIES_BELOW = {2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0}
 
 
 def expm_remainder(y, n: int) -> np.ndarray:
     """E_n(y) = exp(-y) - sum_{j<n} (-y)^j / j!  (Taylor remainder), accurate for small y too.
 
-    For |y| < 2 the series of the remainder itself (Horner, as many terms as max |y| needs
-    for full precision), beyond it exp(-y) less the polynomial (no cancellation there for
-    the n <= 5 the covariance kernels use).
+    E_1 = expm1(-y); for n >= 2 below :data:`_SERIES_BELOW` the series of the remainder
+    itself (to full precision), above it exp(-y) less the polynomial.  Each value's result
+    is independent of the others in ``y``.
     """
     y = np.asarray(y, dtype=np.float64)
     if n <= 0:
         return np.exp(-y)
-    a = np.abs(y)
-    small = a < 2.0
+    if n == 1:
+        return np.expm1(-y)
+    below = _SERIES_BELOW.get(n, 2.0)
+    small = np.abs(y) < below
     if small.all():
-        return _remainder_series(y, n)
+        return _remainder_series(y, n, below)
     out = np.empty_like(y)
     if small.any():
-        out[small] = _remainder_series(y[small], n)
+        out[small] = _remainder_series(y[small], n, below)
     big = ~small
-    yb = y[big] if not small.any() else y[big]
+    yb = y[big]
     poly = np.zeros_like(yb)
     term = np.ones_like(yb)
     for j in range(n):

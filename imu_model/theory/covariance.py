@@ -136,8 +136,8 @@ class CurveCovariance:
         self.norm = np.array([stat_norm(self.estimator, int(k), self.tau0) for k in self.m])
         self._pairs: dict[tuple[int, int], PairNodes] = {}
         self._base: dict[tuple[str, str], np.ndarray] | None = None
-        self._gm_cache: dict[float, tuple[np.ndarray, dict]] = {}
-        self._plan: tuple[GmPlan, dict] | None = None
+        self._gm_cache: dict[float, np.ndarray] = {}
+        self._plan: dict | None = None
         self._mean_plan: tuple | None = None
         self._gm_tensors: dict[tuple[float, str | float], np.ndarray] = {}
         self._mean_cache: dict = {}
@@ -206,39 +206,53 @@ class CurveCovariance:
             self._base = base
         return self._base
 
-    def _gm_plan(self) -> tuple[GmPlan, dict]:
-        """Every pair's GM nodes (and spikes) recorded once, evaluated together per Tc."""
+    def _gm_plan(self) -> dict:
+        """Every pair's GM nodes (and spikes) recorded once, evaluated together per Tc, with
+        the pairs' weights and other kernels laid out like the plan's slots."""
         if self._plan is None:
-            plan, where = GmPlan(self.tau0), {}
+            plan = GmPlan(self.tau0)
+            nodes, spikes, pairs = [], [], []
             for i in range(self.size):
                 for j in range(i, self.size):
                     pn = self._pair(i, j)
-                    parts = []
+                    k = len(pairs)
+                    pairs.append((i, j, self._scale(i, j)))
                     nc = 0
                     if pn.lattice is not None and pn.lattice[2]:
                         k0, k1, nc = pn.lattice
-                        parts.append(plan.add_lattice(pn.pair.f1, pn.pair.f2, k0, k1))
-                    parts.append(plan.add(pn.pair, pn.nodes[nc:]))
-                    spikes = plan.add(pn.pair, pn.spikes[0]) if pn.spikes is not None else None
-                    where[(i, j)] = (np.concatenate(parts), spikes)
-            self._plan = (plan, where)
+                        nodes.append((k, plan.add_lattice(pn.pair.f1, pn.pair.f2, k0, k1), pn))
+                    nodes.append((k, plan.add(pn.pair, pn.nodes[nc:]), pn))
+                    if pn.spikes is not None:
+                        spikes.append((k, plan.add(pn.pair, pn.spikes[0]), pn))
+            pn_of = {k: pn for k, _, pn in nodes}
+            self._plan = {
+                "plan": plan,
+                "pairs": pairs,
+                "slots": np.concatenate([sl for _, sl, _ in nodes]),
+                "pair": np.concatenate([np.full(sl.size, k) for k, sl, _ in nodes]),
+                "weight": np.concatenate([pn_of[k].weights for k in range(len(pairs))]),
+                "values": {
+                    kind: np.concatenate([pn_of[k].values[kind] for k in range(len(pairs))])
+                    for kind in POWER_LAW_KINDS
+                },
+                "spike_slots": np.concatenate([sl for _, sl, _ in spikes] or [np.zeros(0, int)]),
+                "spike_pair": np.concatenate(
+                    [np.full(sl.size, k) for k, sl, _ in spikes] or [np.zeros(0, int)]
+                ),
+                "spike_n": np.concatenate([pn.spikes[1] for _, _, pn in spikes] or [np.zeros(0)]),
+                "spike_q": np.concatenate([pn.spikes[2] for _, _, pn in spikes] or [np.zeros(0)]),
+            }
         return self._plan
 
-    def _gm_values(self, tc: float) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]]:
+    def _gm_values(self, tc: float) -> np.ndarray:
+        """r_GM(tc) at every slot of :meth:`_gm_plan`."""
         key = float(tc)
         hit = self._gm_cache.get(key)
         if hit is None:
-            plan, where = self._gm_plan()
-            r = plan.evaluate(tc)
-            vals = {
-                ij: (r[nodes], None if sp is None else (np.zeros(sp.size), r[sp]))
-                for ij, (nodes, sp) in where.items()
-            }
             if len(self._gm_cache) > 32:
                 self._gm_cache.clear()
-            hit = (vals, {})
-            self._gm_cache[key] = hit
-        return hit[0]
+            hit = self._gm_cache[key] = self._gm_plan()["plan"].evaluate(tc)
+        return hit
 
     def _gm_tensor(self, tc: float, other: str | float) -> np.ndarray:
         """sum N r_GM(tc) r_other, scaled; ``other`` is a kind or another GM's Tc."""
@@ -251,16 +265,23 @@ class CurveCovariance:
         return hit
 
     def _gm_tensor_uncached(self, tc: float, other: str | float) -> np.ndarray:
-        g = self._gm_values(tc)
-        go = self._gm_values(other) if not isinstance(other, str) else None
+        # :meth:`_dot` of every pair at once: the GM's own spikes carry no white-angle part,
+        # so only white angle (Q) as the other kernel adds a spike product
+        lay = self._gm_plan()
+        r = self._gm_values(tc)
+        v = r[lay["slots"]]
+        if isinstance(other, str):
+            vo = lay["values"][other]
+        else:
+            vo = self._gm_values(other)[lay["slots"]]
+        n_pairs = len(lay["pairs"])
+        flat = np.bincount(lay["pair"], weights=lay["weight"] * v * vo, minlength=n_pairs)
+        if other == "Q" and lay["spike_slots"].size:
+            sp = lay["spike_n"] * (r[lay["spike_slots"]] * lay["spike_q"])
+            flat += np.bincount(lay["spike_pair"], weights=sp, minlength=n_pairs)
         out = np.zeros((self.size, self.size))
-        for (i, j), (v, sv) in g.items():
-            pn = self._pair(i, j)
-            if go is not None:
-                vo, svo = go[(i, j)]
-            else:
-                vo, svo = pn.values[other], self._spike_values(pn, other)
-            out[i, j] = out[j, i] = self._dot(pn, v, vo, sv, svo) * self._scale(i, j)
+        for k, (i, j, sc) in enumerate(lay["pairs"]):
+            out[i, j] = out[j, i] = flat[k] * sc
         return out
 
     # -- the mean of d (deterministic ramp) -----------------------------------
