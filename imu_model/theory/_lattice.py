@@ -36,31 +36,37 @@ def _series_terms(n: int, ymax: float) -> int:
     return i + 1
 
 
-#: The series is evaluated in blocks of this many values (its matrix of powers stays small).
-_SERIES_BLOCK = 16384
+#: Up to this many values the series' powers are one (values x terms) matrix, beyond it a loop
+#: over the terms on whole arrays (the same products and sums in the same order).
+_SERIES_MATRIX_MAX = 2048
 
 
 def _remainder_series(y: np.ndarray, n: int, ymax: float) -> np.ndarray:
     """E_n(y) = (-y)^n sum_i (-y)^i / (n + i)! for |y| < ymax (<= 2).
 
-    The term count depends on n and ymax only, and each value's powers come from one
-    cumulative product and one dot with the coefficients, so a value's result does not
-    depend on the other values of the array (the vectorised and the pair-by-pair
-    covariance routes evaluate the same arguments in different batches).
+    The term count depends on n and ymax only, and every value is computed by the same
+    sequence of operations (powers by repeated products, terms added in order), so a
+    value's result does not depend on the other values of the array: the vectorised and
+    the pair-by-pair covariance routes evaluate the same arguments in different batches.
     """
     k = _series_terms(n, ymax)
     coef = _INV_FACTORIAL[n : n + k]
     z = -np.ravel(y)
-    out = np.empty(z.shape)
-    for a in range(0, z.size, _SERIES_BLOCK):
-        zb = z[a : a + _SERIES_BLOCK]
-        p = np.empty((zb.size, k))
+    if z.size <= _SERIES_MATRIX_MAX:
+        p = np.empty((z.size, k))
         p[:, 0] = 1.0
-        p[:, 1:] = zb[:, None]
+        p[:, 1:] = z[:, None]
         np.multiply.accumulate(p, axis=1, out=p)
         p *= coef
-        out[a : a + zb.size] = p.sum(axis=1) * zb**n
-    return out.reshape(np.shape(y))
+        total = np.add.accumulate(p, axis=1)[:, -1]
+    else:
+        power = np.ones(z.shape)
+        total = power * coef[0]
+        term = np.empty(z.shape)
+        for c in coef[1:]:
+            power *= z
+            total += np.multiply(power, c, out=term)
+    return (total * z**n).reshape(np.shape(y))
 
 
 #: Below this |y| the remainder is summed as its own series; above it exp(-y) less the
