@@ -525,7 +525,27 @@ def part_c(ours: Side, base: Side | None, tmp: Path) -> None:
             )
 
 
-def part_d(ours: Side, base: Side | None, tmp: Path, repeat: int, hours: float, runs: int) -> None:
+def _report_difference(a_ours: dict, a_ref: dict) -> tuple[bool, float]:
+    """(same verdicts?, largest relative difference of p-values and statistics) per axis."""
+    same, worst = True, 0.0
+    for axis in a_ref:
+        o, b = a_ours.get(axis, {}), a_ref[axis]
+        same &= o.get("passed") == b["passed"]
+        for k in ("p_value", "p_value_empirical", "statistic"):
+            if k in b and k in o:
+                worst = max(worst, abs(o[k] - b[k]) / max(abs(b[k]), 1e-300))
+    return same, worst
+
+
+def part_d(
+    ours: Side,
+    base: Side | None,
+    tmp: Path,
+    repeat: int,
+    hours: float,
+    runs: int,
+    values: Side | None = None,
+) -> None:
     print(
         f"\n[d] validate, {hours:g} h, 100 Hz, 6 axes, {runs} runs"
         " (target >= 2 x the baseline, same verdicts and p-values)"
@@ -533,7 +553,8 @@ def part_d(ours: Side, base: Side | None, tmp: Path, repeat: int, hours: float, 
     log6, model = six_axis_data(tmp, hours)
     reports = {}
     timings = {}
-    for side in [ours] + ([base] if base is not None else []):
+    sides = [ours] + ([base] if base is not None else []) + ([values] if values else [])
+    for side in sides:
         args = [
             "validate",
             str(model),
@@ -547,7 +568,7 @@ def part_d(ours: Side, base: Side | None, tmp: Path, repeat: int, hours: float, 
         run(
             cli("validate", str(model), str(log6), "--runs", "20", "-q"), side.env(), tmp, 1
         )  # kernels into the cache
-        t = run(cli(*args), side.env(), tmp, repeat)
+        t = run(cli(*args), side.env(), tmp, 1 if side is values else repeat)
         if t.rc not in (0, 1):
             fail(f"validate ({side.name})", t)
         timings[side.name] = t
@@ -567,14 +588,15 @@ def part_d(ours: Side, base: Side | None, tmp: Path, repeat: int, hours: float, 
             None,
         )
         return
-    same, worst = True, 0.0
-    a_ours, a_base = reports["ours"]["axes"], reports["baseline"]["axes"]
-    for axis in a_base:
-        o, b = a_ours.get(axis, {}), a_base[axis]
-        same &= o.get("passed") == b["passed"]
-        for k in ("p_value", "p_value_empirical", "statistic"):
-            if k in b and k in o:
-                worst = max(worst, abs(o[k] - b[k]) / max(abs(b[k]), 1e-300))
+    same, worst = _report_difference(reports["ours"]["axes"], reports["baseline"]["axes"])
+    if values is not None:
+        # the statistic itself changed after the timing baseline (honest verdicts): the
+        # numbers to keep are those of the revision before the speed work
+        print(
+            f"  vs the timing baseline: verdicts {'the same' if same else 'DIFFERENT'}, p-values"
+            f" and statistics up to {worst:.1e} apart (another statistic, not compared)"
+        )
+        same, worst = _report_difference(reports["ours"]["axes"], reports["values"]["axes"])
     row(
         "d",
         f"validate, {runs} runs, vs the baseline",
@@ -588,11 +610,13 @@ def part_d(ours: Side, base: Side | None, tmp: Path, repeat: int, hours: float, 
     print(
         f"  verdicts {'the same' if same else 'DIFFERENT'}; largest relative difference of"
         f" p-values and statistics {worst:.1e}"
+        + (f" (against {values.src.name})" if values is not None else "")
     )
     ROWS.append(
         (
             "d",
-            "same verdicts, p-values (rel. diff.)",
+            "same verdicts, p-values (rel. diff.)"
+            + (f" vs {values.name}" if values is not None else ""),
             f"{'yes' if same else 'no'}, {worst:.1e}",
             "",
             "",
@@ -627,6 +651,12 @@ def main(argv=None) -> int:
         help=f"git revision to compare with (default {ISSUE_BASELINE} if present; 'none': skip)",
     )
     ap.add_argument(
+        "--values-rev",
+        metavar="REV",
+        help="[d]: compare verdicts and p-values with this revision (run once, untimed) instead"
+        " of the timing baseline, whose statistic may be another",
+    )
+    ap.add_argument(
         "--keep", metavar="DIR", help="work in DIR and keep the data (default: a temporary folder)"
     )
     args = ap.parse_args(argv)
@@ -655,7 +685,13 @@ def main(argv=None) -> int:
         if "c" in args.parts:
             part_c(ours, base, tmp)
         if "d" in args.parts:
-            part_d(ours, base, tmp, args.repeat, args.hours, args.runs)
+            values = None
+            if args.values_rev:
+                src = baseline_tree(args.values_rev, tmp / f"values-src-{args.values_rev}")
+                if src is None:
+                    raise SystemExit(f"revision {args.values_rev!r} not available")
+                values = Side("values", src, tmp / "numba-values")
+            part_d(ours, base, tmp, args.repeat, args.hours, args.runs, values)
     print_table()
     load1 = os.getloadavg()
     print(
