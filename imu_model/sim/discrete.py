@@ -434,6 +434,27 @@ def _draw_axis(rng, phi, sq, h, s0, sv, out, states, record_every):  # pragma: n
     for j in range(ns):
         x[j] = s0[j] * rng.standard_normal()
     n = out.shape[0]
+    if record_every == 0 and 1 <= ns <= 3:
+        # the models' one to three states in registers (a fifth less time than through x);
+        # the same normals in the same order and the same arithmetic as the loop below
+        x0, p0, q0, h0 = x[0], phi[0], sq[0], h[0]
+        x1 = p1 = q1 = h1 = x2 = p2 = q2 = h2 = 0.0
+        if ns >= 2:
+            x1, p1, q1, h1 = x[1], phi[1], sq[1], h[1]
+        if ns == 3:
+            x2, p2, q2, h2 = x[2], phi[2], sq[2], h[2]
+        for k in range(n):
+            acc = sv * rng.standard_normal()
+            acc += h0 * x0
+            x0 = p0 * x0 + q0 * rng.standard_normal()
+            if ns >= 2:
+                acc += h1 * x1
+                x1 = p1 * x1 + q1 * rng.standard_normal()
+                if ns == 3:
+                    acc += h2 * x2
+                    x2 = p2 * x2 + q2 * rng.standard_normal()
+            out[k] = acc
+        return
     rec = 0
     for k in range(n):
         if record_every > 0 and k % record_every == 0:
