@@ -141,6 +141,10 @@ class GmPlan:
             if self._orders:
                 rows = np.array(self._orders, dtype=np.float64)
                 f["orders"] = (rows[:, 0].astype(np.int64), rows[:, 1], rows[:, 2])
+            # the recorded pieces are the frozen arrays from now on (one copy in memory; a
+            # later add() appends to them and freezes again)
+            self._rem = {n: [v] for n, v in f["rem"].items()}
+            self._exp = [f["exp"]] if f["exp"] is not None else []
             self._frozen = f
         return self._frozen
 
