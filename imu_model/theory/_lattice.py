@@ -70,8 +70,9 @@ def _remainder_series(y: np.ndarray, n: int, ymax: float) -> np.ndarray:
 
 
 #: Below this |y| the remainder is summed as its own series; above it exp(-y) less the
-#: polynomial loses at most |y|^j/j! / |E_n(y)| ulps, under 200 for n <= 5 (3e-14 relative).
-_SERIES_BELOW = {2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0}
+#: polynomial loses at most |y|^j/j! / |E_n(y)| ulps: under 60 for n = 2, 3 above 1/2,
+#: under 200 for n = 4, 5 above 1 (at most 3e-14 relative).
+_SERIES_BELOW = {2: 0.5, 3: 0.5, 4: 1.0, 5: 1.0}
 
 
 def expm_remainder(y, n: int) -> np.ndarray:
