@@ -58,6 +58,7 @@ import numpy as np
 
 from ..exceptions import ConfigError, InputError
 from .imu_log import ImuLog
+from .scan import AxisStats, scan_log
 
 __all__ = [
     "STUCK_ALPHA",
@@ -75,6 +76,8 @@ __all__ = [
     "QualityReport",
     "find_stuck",
     "find_saturation",
+    "stuck_of_scan",
+    "saturation_of_scan",
     "measured_rate",
     "check_rate",
     "check_log",
@@ -302,14 +305,6 @@ def finding_from_dict(d: Mapping[str, Any]) -> Finding:
     raise ConfigError(f"unknown quality finding kind {d.get('kind')!r}")
 
 
-def _runs(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(start, length) of every run of equal consecutive values of ``y``."""
-    change = np.flatnonzero(y[1:] != y[:-1]) + 1
-    starts = np.concatenate(([0], change))
-    lengths = np.diff(np.concatenate((starts, [y.size])))
-    return starts, lengths
-
-
 def _column(y: Any, name: str) -> np.ndarray:
     a = np.asarray(y, dtype=np.float64)
     if a.ndim != 1 or a.size < 2:
@@ -351,16 +346,41 @@ def find_stuck(
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
     if not (math.isfinite(min_run_s) and min_run_s >= 0):
         raise InputError(f"min_run_s must be >= 0; got {min_run_s!r}", param="min_run_s")
-    n = y.size
-    starts, lengths = _runs(y)
+    floor = max(2, math.ceil(min_run_s * sample_rate_hz))
+    # the scan of the data checks, for the runs only (no blocks, no saturation pass)
+    (st,) = scan_log(
+        y[:, None], run_floor=floor, mean_block=y.size + 1, std_block=0,
+        saturation_min_count=y.size + 1, neighbours=1,
+    )  # fmt: skip
+    return stuck_of_scan(
+        st, axis=axis, sample_rate_hz=sample_rate_hz, alpha=alpha, min_run_s=min_run_s
+    )
+
+
+def stuck_of_scan(
+    st: AxisStats,
+    *,
+    axis: str,
+    sample_rate_hz: float,
+    alpha: float = STUCK_ALPHA,
+    min_run_s: float = STUCK_MIN_RUN_S,
+) -> StuckAxis | None:
+    """:func:`find_stuck` from a scan of the axis (:func:`imu_model.log.scan.scan_log`, run
+    with ``run_floor`` at most the shortest run reported here)."""
+    if max(2, math.ceil(min_run_s * sample_rate_hz)) < st.run_floor:
+        raise InputError(
+            f"min_run_s must be at least the scan's shortest run ({st.run_floor} samples)",
+            param="min_run_s",
+        )
+    n, starts, lengths = st.n, st.run_starts, st.run_lengths
     floor = max(2, math.ceil(min_run_s * sample_rate_hz))
     long_enough = lengths >= floor
     if not long_enough.any():
         return None
-    _, counts = np.unique(y, return_counts=True)
+    counts = st.value_counts
     if counts.size == 1:
         # one value throughout: no noise at all, whatever its distribution would allow
-        run = StuckRun(start=0, stop=n, value=float(y[0]))
+        run = StuckRun(start=0, stop=n, value=float(st.run_values[0]))
         return StuckAxis(
             axis=axis,
             runs=(run,),
@@ -387,10 +407,13 @@ def find_stuck(
     stuck = lengths >= min_run
     idx = np.flatnonzero(stuck)
     # the longest runs, listed in time order
-    longest = sorted(idx[np.argsort(-lengths[idx], kind="stable")[:MAX_RUNS_LISTED]])
+    longest = np.array(
+        sorted(idx[np.argsort(-lengths[idx], kind="stable")[:MAX_RUNS_LISTED]]), dtype=np.int64
+    )
+    vals = st.run_values[longest]
     runs = tuple(
-        StuckRun(start=int(starts[i]), stop=int(starts[i] + lengths[i]), value=float(y[starts[i]]))
-        for i in longest
+        StuckRun(start=int(starts[i]), stop=int(starts[i] + lengths[i]), value=float(v))
+        for i, v in zip(longest, vals, strict=True)
     )
     return StuckAxis(
         axis=axis,
@@ -413,8 +436,6 @@ def find_saturation(
     neighbours: int = SATURATION_NEIGHBOURS,
 ) -> tuple[SaturatedAxis, ...]:
     """Saturations of one axis at its largest and smallest value (see the module docstring)."""
-    from scipy.special import gammainc
-
     y = _column(y, "y")
     if min_count < 1 or min_runs < 1 or neighbours < 1:
         raise InputError(
@@ -424,36 +445,54 @@ def find_saturation(
         )
     if not (0 < alpha < 1):
         raise InputError(f"alpha must be in (0, 1); got {alpha!r}", param="alpha")
-    values, counts = np.unique(y, return_counts=True)
-    if values.size < 2:
+    # the scan of the data checks, for the extremes only (no blocks, no runs kept)
+    (st,) = scan_log(
+        y[:, None], run_floor=y.size + 1, mean_block=y.size + 1, std_block=0,
+        saturation_min_count=min_count, neighbours=neighbours,
+    )  # fmt: skip
+    return saturation_of_scan(st, axis=axis, min_count=min_count, min_runs=min_runs, alpha=alpha)
+
+
+def saturation_of_scan(
+    st: AxisStats,
+    *,
+    axis: str,
+    min_count: int = SATURATION_MIN_COUNT,
+    min_runs: int = SATURATION_MIN_RUNS,
+    alpha: float = SATURATION_ALPHA,
+) -> tuple[SaturatedAxis, ...]:
+    """:func:`find_saturation` from a scan of the axis (:func:`imu_model.log.scan.scan_log`, run
+    with ``saturation_min_count`` at most ``min_count``)."""
+    if not st.max > st.min:
         return ()  # a constant axis is stuck, not saturated
     found = []
-    k = min(neighbours, values.size - 1)
-    for side, i, inward in (("high", -1, counts[-1 - k : -1]), ("low", 0, counts[1 : 1 + k])):
-        value, n_at = float(values[i]), int(counts[i])
+    for side, n_at in (("high", st.n_at_max), ("low", st.n_at_min)):
         if n_at < min_count:
             continue
+        from scipy.special import gammainc  # only for an extreme taken min_count times
+
+        values, counts = st.top[side]  # the extreme distinct values, sorted, with counts
+        value = float(values[-1] if side == "high" else values[0])
+        inward = counts[:-1] if side == "high" else counts[1:]
         lam = float(np.mean(inward))
         # P(Poisson(lam) >= n) is the regularized lower incomplete gamma function P(n, lam)
         p = float(gammainc(n_at, lam))
         if p >= alpha:
             continue
-        at = y == value
-        starts, lengths = _runs(at)
-        run_lengths = lengths[at[starts]]
-        if run_lengths.size < min_runs:
+        n_runs, longest = st.extreme_runs[side]
+        if n_runs < min_runs:
             continue
         found.append(
             SaturatedAxis(
                 axis=axis,
                 side=side,
                 value=value,
-                n_at_limit=n_at,
-                n_runs=int(run_lengths.size),
-                longest_run=int(run_lengths.max()),
+                n_at_limit=int(n_at),
+                n_runs=int(n_runs),
+                longest_run=int(longest),
                 neighbour_mean=lam,
                 p_value=p,
-                n_samples=int(y.size),
+                n_samples=int(st.n),
             )
         )
     return tuple(found)

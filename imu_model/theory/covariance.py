@@ -15,6 +15,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..names import check_estimator
+from ._gm_plan import GmPlan
 from ._lattice import (
     DENSE_MAX,
     FLICKER_TAIL,
@@ -135,7 +136,9 @@ class CurveCovariance:
         self.norm = np.array([stat_norm(self.estimator, int(k), self.tau0) for k in self.m])
         self._pairs: dict[tuple[int, int], PairNodes] = {}
         self._base: dict[tuple[str, str], np.ndarray] | None = None
-        self._gm_cache: dict[float, tuple[np.ndarray, dict]] = {}
+        self._gm_cache: dict[float, np.ndarray] = {}
+        self._plan: dict | None = None
+        self._mean_plan: tuple | None = None
         self._gm_tensors: dict[tuple[float, str | float], np.ndarray] = {}
         self._mean_cache: dict = {}
 
@@ -203,20 +206,53 @@ class CurveCovariance:
             self._base = base
         return self._base
 
-    def _gm_values(self, tc: float) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]]:
-        key = float(tc)
-        hit = self._gm_cache.get(key)
-        if hit is None:
-            vals = {}
+    def _gm_plan(self) -> dict:
+        """Every pair's GM nodes (and spikes) recorded once, evaluated together per Tc, with
+        the pairs' weights and other kernels laid out like the plan's slots."""
+        if self._plan is None:
+            plan = GmPlan(self.tau0)
+            nodes, spikes, pairs = [], [], []
             for i in range(self.size):
                 for j in range(i, self.size):
                     pn = self._pair(i, j)
-                    vals[(i, j)] = (pn.gm(tc), self._spike_values(pn, "GM", tc))
+                    k = len(pairs)
+                    pairs.append((i, j, self._scale(i, j)))
+                    nc = 0
+                    if pn.lattice is not None and pn.lattice[2]:
+                        k0, k1, nc = pn.lattice
+                        nodes.append((k, plan.add_lattice(pn.pair.f1, pn.pair.f2, k0, k1), pn))
+                    nodes.append((k, plan.add(pn.pair, pn.nodes[nc:]), pn))
+                    if pn.spikes is not None:
+                        spikes.append((k, plan.add(pn.pair, pn.spikes[0]), pn))
+            pn_of = {k: pn for k, _, pn in nodes}
+            self._plan = {
+                "plan": plan,
+                "pairs": pairs,
+                "slots": np.concatenate([sl for _, sl, _ in nodes]),
+                "pair": np.concatenate([np.full(sl.size, k) for k, sl, _ in nodes]),
+                "weight": np.concatenate([pn_of[k].weights for k in range(len(pairs))]),
+                "values": {
+                    kind: np.concatenate([pn_of[k].values[kind] for k in range(len(pairs))])
+                    for kind in POWER_LAW_KINDS
+                },
+                "spike_slots": np.concatenate([sl for _, sl, _ in spikes] or [np.zeros(0, int)]),
+                "spike_pair": np.concatenate(
+                    [np.full(sl.size, k) for k, sl, _ in spikes] or [np.zeros(0, int)]
+                ),
+                "spike_n": np.concatenate([pn.spikes[1] for _, _, pn in spikes] or [np.zeros(0)]),
+                "spike_q": np.concatenate([pn.spikes[2] for _, _, pn in spikes] or [np.zeros(0)]),
+            }
+        return self._plan
+
+    def _gm_values(self, tc: float) -> np.ndarray:
+        """r_GM(tc) at every slot of :meth:`_gm_plan`."""
+        key = float(tc)
+        hit = self._gm_cache.get(key)
+        if hit is None:
             if len(self._gm_cache) > 32:
                 self._gm_cache.clear()
-            hit = (vals, {})
-            self._gm_cache[key] = hit
-        return hit[0]
+            hit = self._gm_cache[key] = self._gm_plan()["plan"].evaluate(tc)
+        return hit
 
     def _gm_tensor(self, tc: float, other: str | float) -> np.ndarray:
         """sum N r_GM(tc) r_other, scaled; ``other`` is a kind or another GM's Tc."""
@@ -229,16 +265,23 @@ class CurveCovariance:
         return hit
 
     def _gm_tensor_uncached(self, tc: float, other: str | float) -> np.ndarray:
-        g = self._gm_values(tc)
-        go = self._gm_values(other) if not isinstance(other, str) else None
+        # :meth:`_dot` of every pair at once: the GM's own spikes carry no white-angle part,
+        # so only white angle (Q) as the other kernel adds a spike product
+        lay = self._gm_plan()
+        r = self._gm_values(tc)
+        v = r[lay["slots"]]
+        if isinstance(other, str):
+            vo = lay["values"][other]
+        else:
+            vo = self._gm_values(other)[lay["slots"]]
+        n_pairs = len(lay["pairs"])
+        flat = np.bincount(lay["pair"], weights=lay["weight"] * v * vo, minlength=n_pairs)
+        if other == "Q" and lay["spike_slots"].size:
+            sp = lay["spike_n"] * (r[lay["spike_slots"]] * lay["spike_q"])
+            flat += np.bincount(lay["spike_pair"], weights=sp, minlength=n_pairs)
         out = np.zeros((self.size, self.size))
-        for (i, j), (v, sv) in g.items():
-            pn = self._pair(i, j)
-            if go is not None:
-                vo, svo = go[(i, j)]
-            else:
-                vo, svo = pn.values[other], self._spike_values(pn, other)
-            out[i, j] = out[j, i] = self._dot(pn, v, vo, sv, svo) * self._scale(i, j)
+        for k, (i, j, sc) in enumerate(lay["pairs"]):
+            out[i, j] = out[j, i] = flat[k] * sc
         return out
 
     # -- the mean of d (deterministic ramp) -----------------------------------
@@ -246,6 +289,8 @@ class CurveCovariance:
         """Cov(mean_a d~_{i,a}, mean_b d~_{j,b}) for a unit component (d~ = d / sqrt(eta))."""
         key = (kind, float(tc))
         hit = self._mean_cache.get(key)
+        if hit is None and kind == "GM":
+            hit = self._mean_cache[key] = self._gm_mean_cov(float(tc))
         if hit is None:
             n = self.size
             hit = np.zeros((n, n))
@@ -266,6 +311,65 @@ class CurveCovariance:
                     )
             self._mean_cache[key] = hit
         return hit
+
+    def _gm_mean_cov(self, tc: float) -> np.ndarray:
+        """:meth:`_mean_cov` of a unit GM: every pair's pieces (:func:`_gm_piece`) at once."""
+        if self._mean_plan is None:
+            plan = GmPlan(self.tau0)
+            owner, slot, extra, closed = [], [], [], []
+            n = self.size
+            for i in range(n):
+                for j in range(i, n):
+                    for p, op, wp, q, oq, wq in _sum_pieces(
+                        self.estimator, self.m[i], self.n[i], self.m[j], self.n[j]
+                    ):
+                        geo = _piece_geometry(p, op, q, oq)
+                        owner.append(i * n + j)
+                        if geo[0]:  # disjoint supports: the closed form, per Tc below
+                            closed.append((len(owner) - 1, *geo[1:]))
+                            slot.append(-1)
+                            extra.append(0.0)
+                            continue
+                        s = oq - op
+                        if p.length + q.length + abs(s) <= 4 * LATTICE_MAX:
+                            slot.append(int(plan.add_lattice(p, q, s, s)[0]))
+                        else:
+                            slot.append(int(plan.add(_long_pair(p, q, self.tau0), [float(s)])[0]))
+                        extra.append(self.tau0**2 * wp * wq)
+            width = max(len(c[2]) for c in closed) if closed else 1
+            pad = lambda w: list(w) + [1] * (width - len(w))  # noqa: E731 (B_1 = 1)
+            self._mean_plan = (
+                plan,
+                np.array(owner),
+                np.array(slot),
+                np.array(extra),
+                np.array([c[0] for c in closed], dtype=np.int64),
+                np.array([c[1] for c in closed], dtype=np.float64),
+                np.array([pad(c[2]) for c in closed], dtype=np.float64).reshape(-1, width),
+                np.array([pad(c[3]) for c in closed], dtype=np.float64).reshape(-1, width),
+                np.array([c[4] for c in closed], dtype=np.float64),
+                np.array([c[5] for c in closed], dtype=np.float64),
+            )
+        plan, owner, slot, extra, at, gap, wp_, wq_, ap, aq = self._mean_plan
+        vals = np.zeros(owner.shape)
+        lat = slot >= 0
+        if lat.any():
+            vals[lat] = plan.evaluate(tc)[slot[lat]] + extra[lat]
+        if at.size:
+            x = self.tau0 / tc
+            bp, bq = _box_sums(wp_, x), _box_sums(wq_, x)
+            sp = -ap * bp[:, 0]
+            sq = -aq * bq[:, 0]
+            rest_p, rest_q = np.ones(at.shape), np.ones(at.shape)
+            for c in range(1, bp.shape[1]):
+                rest_p = rest_p * bp[:, c]
+                rest_q = rest_q * bq[:, c]
+            rho = math.expm1(-x) ** 2 / x**2
+            vals[at] = self.tau0**2 * rho * np.exp(-(gap - 1) * x) * (sp * rest_p) * (sq * rest_q)
+        n = self.size
+        total = np.bincount(owner, weights=vals, minlength=n * n).reshape(n, n)
+        out = np.triu(total) + np.triu(total, 1).T
+        return out / (np.outer(self.n, self.n) * np.sqrt(np.outer(self.norm, self.norm)))
 
     # -- public -----------------------------------------------------------------
     def mean(self, terms: NoiseTerms) -> np.ndarray:
@@ -461,6 +565,41 @@ def _long_pair(p: Functional, q: Functional, tau0: float) -> Pair:
     )
 
 
+def _piece_geometry(p: Functional, op: int, q: Functional, oq: int):
+    """(disjoint rate supports?, their gap, the box widths of p and of q, the tap a of each)
+    for :func:`_gm_piece`: C(z) = -a z^o B_width(z) prod B_w(z), B_w(z) = (1 - z^w)/(1 - z)."""
+    rate_last, widths, amps = [], [], []
+    for f, o in ((p, op), (q, oq)):
+        (a, t0), (b, t1) = f.taps
+        if b != -a or t1 <= t0:
+            raise AssertionError("a first difference of the angle was expected")
+        width = t1 - t0
+        widths.append((width, *f.boxes))
+        amps.append(a)
+        rate_last.append(o + width - 1 + sum(w - 1 for w in f.boxes))
+    gap = 0
+    disjoint = rate_last[0] < oq or rate_last[1] < op
+    if disjoint:
+        gap = oq - rate_last[0] if rate_last[0] < oq else op - rate_last[1]
+    return disjoint, gap, widths[0], widths[1], amps[0], amps[1]
+
+
+def _box_sums(w: np.ndarray, x: float) -> np.ndarray:
+    """:func:`_box_sum` of an array of widths."""
+    return np.expm1(-w * x) / math.expm1(-x)
+
+
+def _sum_pieces(estimator: str, m1, n1, m2, n2):
+    """The four (p, op, wp, q, oq, wq) cross pieces of :func:`_sum_cov`, compacted."""
+    out = []
+    for p, (wp, _, _) in _sum_parts(estimator, int(m1), int(n1)):
+        p, op = _compact(p)
+        for q, (wq, _, _) in _sum_parts(estimator, int(m2), int(n2)):
+            q, oq = _compact(q)
+            out.append((p, op, wp, q, oq, wq))
+    return out
+
+
 def _gm_piece(
     p: Functional, op: int, wp: float, q: Functional, oq: int, wq: float, tau0: float, tc: float
 ) -> float:
@@ -482,18 +621,12 @@ def _gm_piece(
       tau0^2 w_p w_q.
     """
     x = tau0 / tc
-    rate_last = []
-    sums = []
-    for f, o in ((p, op), (q, oq)):
-        (a, t0), (b, t1) = f.taps
-        if b != -a or t1 <= t0:
-            raise AssertionError("a first difference of the angle was expected")
-        # C(z) = -c(z)/(1 - z) = -a z^o B_m(z) prod B_w(z), B_w(z) = (1 - z^w)/(1 - z)
-        width = t1 - t0
-        sums.append(-a * _box_sum(width, x) * math.prod(_box_sum(w, x) for w in f.boxes))
-        rate_last.append(o + width - 1 + sum(w - 1 for w in f.boxes))
-    if rate_last[0] < oq or rate_last[1] < op:
-        gap = oq - rate_last[0] if rate_last[0] < oq else op - rate_last[1]
+    disjoint, gap, widths_p, widths_q, a_p, a_q = _piece_geometry(p, op, q, oq)
+    if disjoint:
+        sums = [
+            -a * _box_sum(w[0], x) * math.prod(_box_sum(b, x) for b in w[1:])
+            for a, w in ((a_p, widths_p), (a_q, widths_q))
+        ]
         rho = math.expm1(-x) ** 2 / x**2
         return tau0**2 * rho * math.exp(-(gap - 1) * x) * sums[0] * sums[1]
     s = oq - op
