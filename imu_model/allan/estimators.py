@@ -58,6 +58,7 @@ from ._lanes import (
     modified_sums_lanes,
     overlapping_sums_lanes,
 )
+from .blocks import BlockMeans, block_means
 from .curves import AllanCurve, AllanCurves
 from .grid import STOP_RATIO, averaging_factors, m_limit
 from .noise_id import alphas_from_phase, lower_isolated_peaks
@@ -73,15 +74,24 @@ __all__ = [
 ]
 
 
-def phase(y: np.ndarray, tau0: float) -> np.ndarray:
+def phase(y: np.ndarray, tau0: float, *, out: np.ndarray | None = None) -> np.ndarray:
     """Phase x (N = M + 1 points, x_0 = 0) of rate samples, both means removed.
 
     Removing them is an exact invariance of every second difference and keeps
-    float64 precise on long, biased logs (docs/theory.md §2.3).
+    float64 precise on long, biased logs (docs/theory.md §2.3).  ``out`` (float64,
+    contiguous, at least M + 1 elements) receives it: its first M + 1 elements are
+    returned, so a caller of many curves of one length writes no new pages.
     """
     y = np.ascontiguousarray(y, dtype=np.float64).view()
     y.flags.writeable = False  # one compiled variant for logs (read-only) and arrays alike
-    x = np.empty(y.shape[0] + 1)
+    if out is None:
+        x = np.empty(y.shape[0] + 1)
+    elif out.dtype != np.float64 or out.ndim != 1 or out.shape[0] <= y.shape[0]:
+        raise InputError(
+            f"out must be a 1-d float64 array of at least {y.shape[0] + 1} elements", param="out"
+        )
+    else:
+        x = out[: y.shape[0] + 1]
     # (y - mean), the cumulative sum and the scaling in one compiled pass (the same doubles
     # as numpy's three); the means stay numpy's pairwise sums
     phase_into(y, float(y.mean()), float(tau0), x)
@@ -179,6 +189,7 @@ def allan_variances(
     estimators: Sequence[str] = ("overlapping", "modified"),
     segments: Sequence[tuple[int, int]] | None = None,
     check_finite: bool = True,
+    phase_buffer: np.ndarray | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Allan variances of one rate series at given averaging factors, without intervals.
 
@@ -197,6 +208,9 @@ def allan_variances(
         Refuse NaN and infinity in ``y``.  False skips that pass over the data, for
         callers that produced or checked ``y`` themselves (with a non-finite value the
         results are then NaN, never an error).
+    phase_buffer : ndarray, optional
+        Float64 workspace of at least M + 1 elements for the phase of each segment
+        (see :func:`phase`), for a caller that computes many curves of one length.
 
     Returns
     -------
@@ -217,16 +231,20 @@ def allan_variances(
                 f"the data hold {bad.size} non-finite values (first at sample {bad[0]});"
                 " remove or repair them"
             )
-    return _pooled(y, ms, tau0, est, _check_segments(segments, y.shape[0]))
+    segs = _check_segments(segments, y.shape[0])
+    return _pooled(y, ms, tau0, est, segs, buffer=phase_buffer)
 
 
-def _pooled(y, ms, tau0, est, segments, known: tuple[int, np.ndarray] | None = None):
+def _pooled(y, ms, tau0, est, segments, known: tuple[int, np.ndarray] | None = None, buffer=None):
     """:func:`allan_variances` of checked input; ``known`` = (segment index, its phase)."""
     totals = {e: (np.zeros(ms.shape[0]), np.zeros(ms.shape[0], dtype=np.int64)) for e in est}
     for i, (a, b) in enumerate(segments):
         if b - a < 2:
             continue
-        x = known[1] if known is not None and known[0] == i else phase(y[a:b], tau0)
+        if known is not None and known[0] == i:
+            x = known[1]
+        else:
+            x = phase(y[a:b], tau0, out=buffer)
         for e, (s, n) in _sums(x, ms, est).items():
             totals[e][0][:] += s
             totals[e][1][:] += n
@@ -323,6 +341,7 @@ def allan_curves(
     }
     all_ms = np.unique(np.concatenate(list(grid.values())))
     curves: dict[str, dict[str, AllanCurve]] = {}
+    blocks: dict[str, BlockMeans] = {}
     n_axes = len(log.axes)
     if out_of_core is None:
         out_of_core = wants_out_of_core(log)
@@ -356,6 +375,9 @@ def allan_curves(
             curves[axis] = _axis_curves(
                 axis, res, alpha_all, all_ms, grid, est, lengths, log.tau0, ci
             )
+            # the block means for the likelihood of the bias model (one more read of the
+            # column, chunked, so a memory-mapped log stays out of memory)
+            blocks[axis] = block_means(log.column(axis), segs, tau0=log.tau0, axis=axis)
     finally:
         if scratch is not None:
             scratch.close()
@@ -378,6 +400,7 @@ def allan_curves(
         ci=float(ci),
         segments=segs,
         info=info,
+        blocks=blocks,
     )
 
 
