@@ -126,6 +126,15 @@ def _simulate(plan: list[dict], folder: Path, hours: float, rate: float, workers
     print(f"simulated {len(todo)} logs in {time.monotonic() - start:.0f} s", file=sys.stderr)
 
 
+def _warm(folder: Path, out: Path) -> None:
+    """Analyse one unit untimed, so the compiled kernels are in the cache before any batch
+    (otherwise the first batch alone pays for compiling them)."""
+    from imu_model.fleet.unit import UnitOptions, analyse_unit
+
+    first = sorted(folder.glob("U*.npz"))[0]
+    analyse_unit(str(first.resolve()), first.stem, str(first), str(out), UnitOptions())
+
+
 def _run(folder: Path, out: Path, workers: int) -> dict:
     from imu_model.fleet.engine import run_units
     from imu_model.fleet.inputs import unit_specs
@@ -261,6 +270,12 @@ def main(argv: list[str] | None = None) -> int:
     plan = _plan(args.units, args.defective, args.seed)
     (folder / "plan.json").write_text(json.dumps(plan, indent=1))
     _simulate(plan, folder, args.hours, args.rate, max(counts))
+    warm = base / "warm-up"
+    if warm.exists():
+        import shutil
+
+        shutil.rmtree(warm)
+    _warm(folder, warm)
     runs = []
     for n in counts:
         out = base / f"out-{folder.name}-w{n}"
