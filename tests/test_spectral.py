@@ -273,3 +273,17 @@ def test_a_numerical_failure_of_the_likelihood_falls_back_to_the_curve(monkeypat
     plain = fit_curve(curves.get("gyro_x", "overlapping"), gauss_markov="auto").coefficients
     assert co.diagnostics["bias_model"] == plain.diagnostics["bias_model"]
     assert co.noise_density.value == plain.noise_density.value
+
+
+def test_gm_at_the_shortest_correlation_time_sought_is_not_a_bias():
+    # Tc of 2 sample periods (a sensor's own filter): the likelihood would put Tc on the
+    # floor of the search, DT_TC_RATIO = 5 periods, which bounds nothing; 20 periods is a GM
+    from imu_model.theory.discrete import DT_TC_RATIO
+
+    fast = sp.spectral_fit(_blocks(_gm_truth(0.02), 100.0, 60.0, 8))
+    assert "gauss_markov" not in fast.terms
+    assert "shortest correlation time sought" in fast.gm_null
+    assert f"{DT_TC_RATIO * 0.01:.3g} s" in fast.gm_null
+    slow = sp.spectral_fit(_blocks(_gm_truth(0.2), 100.0, 60.0, 8))
+    assert slow.model == "gauss-markov"
+    assert slow.values["gm_tc"] == pytest.approx(0.2, rel=0.3)

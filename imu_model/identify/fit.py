@@ -280,8 +280,17 @@ def fit_curve(
             )
             warn.append(msg)
             warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
+    if spec is not None and choose and "gauss_markov" in spec.terms:
+        spec = _unless_curve_needs_model_error(prob, spec, active, null)
     if spec is not None:
         sel = _spectral_selection(prob, spec, active, null)
+        if not _has_white_noise(sel, prob):
+            # the GM held fixed took the white noise's place at the short taus (a model no
+            # filter can use): the Allan curve alone decides
+            prob.release_fixed()
+            prob.weighting, prob.model_error = "gls", 0.0
+            spec = None
+    if spec is not None:
         bias = (_spectral_label(prob, sel), spec.reason) if choose else None
     elif choose:
         sel = auto_selection(prob, active, null, random_walk="bias_random_walk" in terms)
@@ -330,6 +339,22 @@ def fit_curve(
         warn.append(msg)
         warnings.warn(f"{curve.axis}: {msg}", DataQualityWarning, stacklevel=2)
     return _finish(prob, sel, gauss_markov, warn, auto, bias, spec)
+
+
+def _unless_curve_needs_model_error(prob: Problem, spec, active: list[str], null: dict):
+    """``spec``, or None when the Allan curve without a GM needs the Paule-Mandel model error:
+    the automatic choice then considers no GM, as the curve route does (auto_selection): a GM
+    there fits the curve's features (a vibration bump, Tc of a few hundredths of a second on
+    the ADIS16405 accelerometers), not the bias."""
+    fit_problem(prob, active, null, 0)
+    needs = prob.model_error > 0
+    prob.weighting, prob.model_error = "gls", 0.0
+    return None if needs else spec
+
+
+def _has_white_noise(sel: Selected, prob: Problem) -> bool:
+    """True when the fit keeps N or Q (a model without white noise trusts each sample)."""
+    return any(t in sel.active or t in prob.fixed_terms for t in ("noise_density", "quantization"))
 
 
 def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> Selected:

@@ -285,6 +285,13 @@ class Problem:
         self.offset = self.offset + theta * self.bases[term]
         self.y = self.data - self.offset
 
+    def release_fixed(self) -> None:
+        """Undo :meth:`fix_gm` and :meth:`fix_term`: the curve fit sees the measured curve."""
+        self.fixed_gm, self.fixed_terms = None, {}
+        self.offset = np.zeros(self.y.size)
+        self.gm_offset = np.zeros(self.y.size)
+        self.y = self.data
+
     def gm_basis(self, tc: float) -> np.ndarray:
         return gauss_markov_curve(self.estimator, tau0=self.tau0, m=self.m, tc=tc)
 

@@ -58,6 +58,7 @@ import scipy.special
 
 from ..allan.blocks import MAX_BLOCKS, BlockMeans
 from ..stats import chi2_quantile
+from ..theory.discrete import DT_TC_RATIO
 from .bias_model import RANDOM_WALK_WORDS
 from .coefficients import Z_KEEP
 
@@ -98,6 +99,8 @@ CHI2_95 = float(chi2_quantile(0.95, 1))
 
 #: Correlation times sought: from this many blocks to this multiple of the longest segment.
 _TC_LOW_BLOCKS, _TC_HIGH_LENGTHS = 2.0, 10.0
+#: A GM whose fitted Tc lies within this share of the shortest Tc sought sits on that bound.
+_TC_AT_FLOOR = 0.01
 
 #: Log-Tc grid of the profile, points per decade.
 _TC_PER_DECADE = 8
@@ -162,6 +165,7 @@ class _Periodogram:
     def __init__(self, blocks: BlockMeans):
         b = blocks.block_s
         self.b = b
+        self.tau0 = blocks.tau0
         self.segs = []  # (n, j kept)
         ii = []
         self.length = 0.0
@@ -337,7 +341,9 @@ class _Model:
         return out
 
     def tc_grid(self) -> np.ndarray:
-        lo = _TC_LOW_BLOCKS * self.pg.b
+        # nor below DT_TC_RATIO sample periods: a filter stepping at the sample period could
+        # not carry such a state (the curve route's floor, identify.gls)
+        lo = max(_TC_LOW_BLOCKS * self.pg.b, DT_TC_RATIO * self.pg.tau0)
         hi = _TC_HIGH_LENGTHS * self.pg.length
         n = max(int(math.ceil(_TC_PER_DECADE * math.log10(hi / lo))), 2) + 1
         return np.geomspace(lo, hi, n)
@@ -516,6 +522,19 @@ def spectral_fit(
             best = min((s for s in fits if "gauss_markov" not in s), key=lambda s: fits[s][0])
         else:
             notes.append(f"the best model with a flicker floor scores {lead:+.1f}")
+    if "gauss_markov" in best and not force_gm:
+        floor = float(fits[best][4].tc_grid()[0])
+        if fits[best][3] <= floor * (1.0 + _TC_AT_FLOOR):
+            # the likelihood wants a Tc at or below the shortest one sought: the bump is the
+            # sensor's own filter or sampling (a few sample periods), not a bias the filter's
+            # states could carry, and its Tc is not bounded from below
+            gm_null = (
+                f"not supported by the data: the best model with a Gauss-Markov term"
+                f" ({_words(best)}) puts Tc at the shortest correlation time sought,"
+                f" {floor:.3g} s, so the data do not bound it from below (a feature of a few"
+                " sample periods, such as the sensor's own filter, not a bias)"
+            )
+            best = min((s for s in fits if "gauss_markov" not in s), key=lambda s: fits[s][0])
     crit, nll, u, tc, m = fits[best]
     if "gauss_markov" in best and random_walk:
         rw_set = tuple(t for t in _OPTIONAL if t in best and t != "gauss_markov") + (
