@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray, readonly
+from .._scratch import release
 from ..exceptions import ConfigError
 
 __all__ = ["BlockMeans", "MAX_BLOCKS", "block_means"]
@@ -125,7 +126,11 @@ def block_means(
         step = max(1, _CHUNK // spb)
         for k in range(0, nb, step):
             kk = min(nb, k + step)
-            part = np.asarray(y[a + k * spb : a + kk * spb], dtype=np.float64)
+            view = y[a + k * spb : a + kk * spb]
+            part = np.asarray(view, dtype=np.float64)
             means[k:kk] = part.reshape(kk - k, spb).mean(axis=1)
+            # a memory-mapped column gives back the pages it has read (nothing for an array),
+            # so computing the block means of a log larger than memory keeps it out of memory
+            release(view)
         out.append(means)
     return BlockMeans(axis=axis, tau0=float(tau0), samples_per_block=spb, segments=tuple(out))
