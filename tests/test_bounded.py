@@ -212,6 +212,23 @@ def test_release_gives_pages_back_and_keeps_the_data(tmp_path):
         del cols
 
 
+def test_block_means_of_a_mapped_column_give_its_pages_back(tmp_path):
+    from imu_model.allan.blocks import block_means
+
+    n = 1 << 22
+    with Scratch(tmp_path) as s:
+        cols = s.columns(1, n, "columns")  # 32 MB
+        cols[0, :] = np.arange(n, dtype=np.float64)
+        release(cols[0])
+        before = _rss_file_kb()
+        got = block_means(cols[0], [(0, n)], tau0=0.01, axis="gyro_x")
+        assert _rss_file_kb() - before < 2_000  # read through the map and given back
+        spb = got.samples_per_block
+        want = np.arange(n // spb * spb, dtype=np.float64).reshape(-1, spb).mean(axis=1)
+        np.testing.assert_array_equal(got.segments[0], want)
+        del cols
+
+
 # --------------------------------------------------------------------------- streaming readers
 
 
