@@ -277,6 +277,16 @@ def print_runs(source, file=None) -> None:
         )
 
 
+def print_log_notes(source, prefix: str = "") -> None:
+    """The notes of every log of ``source`` (the topic or ULog message read, and how; a cut
+    last line...) on stderr, one ``note:`` line each."""
+    import sys
+
+    for log in source.logs:
+        for note in log.notes:
+            print(f"note: {prefix}{note}", file=sys.stderr)
+
+
 def add_progress_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
 

@@ -21,6 +21,7 @@ from ._common import (
     out_of_core_from_args,
     output_path,
     plot_path,
+    print_log_notes,
     print_runs,
     progress_from_args,
     read_logs_from_args,
@@ -228,9 +229,7 @@ def run(args: argparse.Namespace) -> int:
     progress = progress_from_args(args)
     with scratch_for(args, args.log) as scratch:
         source = read_logs_from_args(args, args.log, progress=progress, scratch=scratch)
-        for log in source.logs:
-            for note in log.notes:
-                print(f"note: {note}", file=sys.stderr)
+        print_log_notes(source)
         from ..pipeline import curves_of
 
         curves = curves_of(

@@ -24,6 +24,7 @@ from ._common import (
     log_format_from_args,
     output_path,
     parse_duration,
+    print_log_notes,
     print_runs,
     progress_from_args,
     stream_options_from_args,
@@ -228,9 +229,7 @@ def read_input_curves(
         progress=progress,
         **stream_options_from_args(args),
     )
-    for log in source.logs:
-        for note in log.notes:
-            print(f"note: {note}", file=sys.stderr)
+    print_log_notes(source)
     curves = curves_of(
         source, estimators=(estimator or "overlapping",), taus=args.taus, progress=progress
     )

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from ._common import (
     log_format_from_args,
     out_of_core_from_args,
     output_path,
+    print_log_notes,
     print_runs,
     progress_from_args,
     scratch_for,
@@ -254,9 +254,7 @@ def run(args: argparse.Namespace) -> int:
             **extra,
         )
         if source.stream is not None:  # say which topic (or ULog message) was read, and how
-            for log in source.logs:
-                for note in log.notes:
-                    print(f"note: {note}", file=sys.stderr)
+            print_log_notes(source)
         result = generate(
             source,
             estimator=args.estimator,

@@ -11,7 +11,6 @@ or the config changed, not the invocation.
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..defaults import VALIDATE_ALPHA as DEFAULT_ALPHA
 from ..defaults import VALIDATE_RUNS as DEFAULT_RUNS
@@ -27,6 +26,7 @@ from ._common import (
     input_files,
     output_path,
     plot_path,
+    print_log_notes,
     progress_from_args,
     read_log_from_args,
 )
@@ -185,9 +185,7 @@ def _run(args: argparse.Namespace) -> int:
         return _run_many(args, model, ahrs_noise, json_path, plots, progress)
     source = read_log_from_args(args, args.log[0], progress=progress)
     if source.stream is not None:  # say which topic (or ULog message) was read, and how
-        for log in source.logs:
-            for note in log.notes:
-                print(f"note: {note}", file=sys.stderr)
+        print_log_notes(source)
     report = validate_model_logs(model, source.logs, **_check_options(args), progress=progress)
     unusable = _unusable_axes(source)
     report = with_unusable_axes(
@@ -255,9 +253,8 @@ def _run_many(args, model, ahrs_noise, json_path, plots, progress) -> int:
     sources = []
     for i, path in enumerate(args.log):
         src = read_log_from_args(args, path, progress=progress)
-        for log in src.logs if src.stream is not None else ():
-            for note in log.notes:
-                print(f"note: run {i + 1}: {note}", file=sys.stderr)
+        if src.stream is not None:
+            print_log_notes(src, prefix=f"run {i + 1}: ")
         sources.append(src)
     result = validate_runs(
         model,
