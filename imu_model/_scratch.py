@@ -45,6 +45,7 @@ __all__ = [
     "Scratch",
     "RawFile",
     "release",
+    "released_parts",
     "memory_available",
     "disk_free",
 ]
@@ -254,6 +255,16 @@ def release(a: np.ndarray) -> None:
     if hi > lo:
         with contextlib.suppress(OSError, ValueError):
             mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
+
+
+def released_parts(y: np.ndarray, size: int):
+    """``(start, view)`` of consecutive parts of ``size`` rows of ``y`` (the last may be
+    shorter), each given back (:func:`release`) when the caller asks for the next: a
+    memory-mapped array is read once with one part resident at a time."""
+    for a in range(0, y.shape[0], size):
+        view = y[a : a + size]
+        yield a, view
+        release(view)
 
 
 def _byte_bounds(a: np.ndarray) -> tuple[int, int]:

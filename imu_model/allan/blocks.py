@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray, readonly
-from .._scratch import release
+from .._scratch import released_parts
 from ..exceptions import ConfigError
 
 __all__ = ["BlockMeans", "MAX_BLOCKS", "block_means"]
@@ -124,13 +124,11 @@ def block_means(
         nb = (b - a) // spb
         means = np.empty(nb)
         step = max(1, _CHUNK // spb)
-        for k in range(0, nb, step):
-            kk = min(nb, k + step)
-            view = y[a + k * spb : a + kk * spb]
+        # a memory-mapped column gives back the pages it has read (nothing for an array),
+        # so the block means of a log larger than memory keep it out of memory
+        for start, view in released_parts(y[a : a + nb * spb], step * spb):
+            k = start // spb
             part = np.asarray(view, dtype=np.float64)
-            means[k:kk] = part.reshape(kk - k, spb).mean(axis=1)
-            # a memory-mapped column gives back the pages it has read (nothing for an array),
-            # so computing the block means of a log larger than memory keeps it out of memory
-            release(view)
+            means[k : k + part.size // spb] = part.reshape(-1, spb).mean(axis=1)
         out.append(means)
     return BlockMeans(axis=axis, tau0=float(tau0), samples_per_block=spb, segments=tuple(out))

@@ -425,12 +425,10 @@ def wants_out_of_core(log: ImuLog) -> bool:
 
 def _check_finite_parts(y: np.ndarray, axis: str, part: int = 1 << 22) -> None:
     """The finiteness check of a (possibly mapped) column, a part at a time."""
-    from .._scratch import release
+    from .._scratch import released_parts
 
-    for a in range(0, y.shape[0], part):
-        chunk = y[a : a + part]
+    for a, chunk in released_parts(y, part):
         bad = np.flatnonzero(~np.isfinite(chunk))
-        release(chunk)
         if bad.size:
             raise InputError(f"{axis} holds non-finite values (first at sample {a + bad[0]})")
 
