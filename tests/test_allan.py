@@ -182,19 +182,11 @@ def test_the_lane_kernel_and_the_scalar_kernel_give_the_exact_integer_sums():
     x = rng.integers(-1000, 1000, 12_001).astype(np.float64)
     ms = np.array([1, 2, 3, 7, 31, 100, 200, 249])
     assert lanes_usable(x.size, ms).all()
+    from ._exact import exact_sums
+
     xi = x.astype(np.int64).tolist()
     n = len(xi)
-    want_mod, want_ovl = [], []
-    for m in ms.tolist():
-        d2 = [xi[i + 2 * m] - 2 * xi[i + m] + xi[i] for i in range(n - 2 * m)]
-        s = sum(d2[:m])
-        mod = 0
-        for j in range(n - 3 * m + 1):
-            mod += s * s
-            if j + m < len(d2):
-                s += d2[j + m] - d2[j]
-        want_mod.append(mod)
-        want_ovl.append(sum(v * v for v in d2))
+    want_mod, want_ovl = zip(*(exact_sums(xi, m) for m in ms.tolist()), strict=True)
     lanes = modified_sums_lanes(x, interleave(x, lane_length(n) + 3 * int(ms.max())), ms)
     scalar = modified_sums(x, ms)
     for got in (lanes, scalar):

@@ -12,17 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-
-def _exact_sums(xi: list[int], m: int) -> tuple[int, int]:
-    n = len(xi)
-    d2 = [xi[i + 2 * m] - 2 * xi[i + m] + xi[i] for i in range(n - 2 * m)]
-    s = sum(d2[:m])
-    mod = 0
-    for j in range(n - 3 * m + 1):
-        mod += s * s
-        if j + m < len(d2):
-            s += d2[j + m] - d2[j]
-    return mod, sum(v * v for v in d2)
+from ._exact import exact_sums
 
 
 @pytest.mark.parametrize("n", [12_001, 4_099])
@@ -49,7 +39,7 @@ def test_every_m_in_the_lanes_gives_the_exact_integer_sums(n):
     ms = ms[ms <= n // 3]  # the m with a modified term
     assert lanes_usable(n, ms).all() and (6 * ms > lc).sum() >= 7
     xi = x.astype(np.int64).tolist()
-    want = [_exact_sums(xi, m) for m in ms.tolist()]
+    want = [exact_sums(xi, m) for m in ms.tolist()]
     # all together (the copy padded for the short ones), and the long ones alone (no padding)
     for sel in (np.ones(ms.size, bool), 6 * ms > lc):
         part = ms[sel]
