@@ -100,12 +100,12 @@ def _screened(log):
 
 
 def test_out_of_core_screening_finds_a_stuck_stretch_after_the_first_2_22_samples(
-    tmp_path, monkeypatch
+    tmp_path,
 ):
     """An out-of-core log of 2^22 + 300 000 samples at 100 Hz with the axis stuck for 5 s at
     t = 43 000 s (after sample 2^22): found, at its time, with the same warnings as the
-    in-memory screening of the same file (chunks of 2^18 rows cross many seams)."""
-    monkeypatch.setattr(scan_mod, "SCAN_CHUNK", 1 << 18)
+    in-memory screening of the same file (chunks of SCAN_CHUNK rows cross many seams)."""
+    assert scan_mod.SCAN_CHUNK < 1 << 22
     rng = np.random.default_rng(22)
     n, rate = (1 << 22) + 300_000, 100.0
     g = rng.normal(0.0, 1e-3, n)

@@ -27,14 +27,16 @@ def screen(log: ImuLog, log_format=None) -> ImuLog:
     return _screen(log, log_format)
 
 
-def _scan(log: ImuLog, chunk: int | None = None) -> dict:
-    """The one pass of every data check over the log (:func:`imu_model.log.scan.scan_log`)."""
+def _scan(log: ImuLog, *, out_of_core: bool = False) -> dict:
+    """The one pass of every data check over the log (:func:`imu_model.log.scan.scan_log`),
+    :data:`imu_model.log.scan.SCAN_CHUNK` rows at a time; out of core each chunk's pages are
+    given back once read."""
     import math
 
     from .._scratch import release
     from .drift import drift_block, motion_block
     from .quality import SATURATION_MIN_COUNT, SATURATION_NEIGHBOURS, STUCK_MIN_RUN_S
-    from .scan import scan_log
+    from .scan import SCAN_CHUNK, scan_log
 
     stats = scan_log(
         log.samples,
@@ -43,8 +45,8 @@ def _scan(log: ImuLog, chunk: int | None = None) -> dict:
         std_block=motion_block(log.sample_rate_hz),
         saturation_min_count=SATURATION_MIN_COUNT,
         neighbours=SATURATION_NEIGHBOURS,
-        chunk=chunk,
-        release=release if chunk is not None else None,
+        chunk=SCAN_CHUNK,
+        release=release if out_of_core else None,
     )
     return dict(zip(log.axes, stats, strict=True))
 
@@ -55,9 +57,7 @@ def _screen_out_of_core(log: ImuLog, log_format) -> ImuLog:
     left out is sliced off the memory map, not copied."""
     import dataclasses
 
-    from .scan import SCAN_CHUNK
-
-    stats = _scan(log, chunk=SCAN_CHUNK)
+    stats = _scan(log, out_of_core=True)
     out = log.with_findings(warnings=_findings(log, log_format, stats))
     drop, kept = _unusable_axes(out, stats)
     out = out.with_findings(warnings=tuple(kept))
