@@ -170,7 +170,7 @@ def disk_free(path: Path) -> int:
 
 
 def in_memory_peak(n: int, axes: int) -> int:
-    # imu_model.allan.estimators.in_memory_peak (not imported: this process stays small)
+    # imu_model.allan.footprint.in_memory_peak (not imported: this process stays small)
     return 8 * n * axes + 40 * n
 
 

@@ -60,6 +60,7 @@ from ._lanes import (
 )
 from .blocks import BlockMeans, block_means
 from .curves import AllanCurve, AllanCurves
+from .footprint import wants_out_of_core
 from .grid import STOP_RATIO, averaging_factors, m_limit
 from .noise_id import alphas_from_phase, lower_isolated_peaks
 
@@ -402,25 +403,6 @@ def allan_curves(
         info=info,
         blocks=blocks,
     )
-
-
-#: Bytes the in-memory engine holds per sample of the axis it works on (the column copy,
-#: the phase, its lane copy of 1.5 phases, the noise identification's work).
-_IN_MEMORY_BYTES_PER_SAMPLE = 8 * 5
-
-
-def in_memory_peak(n_samples: int, n_axes: int) -> int:
-    """Bytes the in-memory analysis of a log holds at its peak (the log and one axis's work)."""
-    return 8 * n_samples * n_axes + _IN_MEMORY_BYTES_PER_SAMPLE * n_samples
-
-
-def wants_out_of_core(log: ImuLog) -> bool:
-    """Whether :func:`allan_curves` computes out of core by default (see there)."""
-    if log.metadata.get("out_of_core"):
-        return True
-    from .._scratch import memory_available
-
-    return _IN_MEMORY_BYTES_PER_SAMPLE * log.n_samples > memory_available() // 2
 
 
 def _check_finite_parts(y: np.ndarray, axis: str, part: int = 1 << 22) -> None:

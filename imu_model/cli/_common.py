@@ -214,7 +214,7 @@ def scratch_for(args: argparse.Namespace, path):
         return contextlib.nullcontext()
     if mode == "auto":
         from .._scratch import memory_available
-        from ..allan.estimators import in_memory_peak
+        from ..allan.footprint import in_memory_peak
         from ..io.logs import estimated_log_size
         from ..pipeline import stream_format
 
