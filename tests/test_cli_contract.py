@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import pickle
+import sys
 
 import pytest
 
@@ -75,9 +77,9 @@ def test_help_and_refusals_import_nothing_heavy(argv):
     import sys
 
     code = (
-        "import sys, runpy\n"
-        f"sys.argv = ['imu-model'] + {argv!r}\n"
-        "try:\n    runpy.run_module('imu_model', run_name='__main__')\n"
+        "import sys\n"
+        "from imu_model.cli import main\n"
+        f"try:\n    code = main({argv!r})\n"
         "except SystemExit as exc:\n    code = exc.code\n"
         f"heavy = sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r}))\n"
         "print('HEAVY', heavy, 'CODE', code, file=sys.stderr)\n"
@@ -86,3 +88,74 @@ def test_help_and_refusals_import_nothing_heavy(argv):
     last = res.stderr.strip().splitlines()[-1]
     assert last.startswith("HEAVY [] CODE"), res.stderr[-2000:]
     assert last.endswith("CODE 0") == (argv[-1] == "--help")
+
+
+class _Ended(Exception):
+    def __init__(self, code):
+        self.code = code
+
+
+@pytest.mark.parametrize(
+    ("argv", "status"),
+    [(["--help"], 0), (["analyze", "--bogus"], 2), (["analyze", "no-such-file.npz"], 2)],
+)
+def test_run_ends_the_process_with_mains_status_after_flushing(
+    argv, status, monkeypatch, capsys, tmp_path
+):
+    # the program entry: main's status (argparse's SystemExit included) reaches os._exit,
+    # and what was printed is flushed first
+    flushed = []
+
+    def fake_exit(code):
+        flushed.append(capsys.readouterr())
+        raise _Ended(code)
+
+    import atexit
+
+    handlers = []
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["imu-model", *argv])
+    monkeypatch.setattr(cli.os, "_exit", fake_exit)
+    monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: handlers.append(1))
+    monkeypatch.setattr(cli.threading, "enumerate", lambda: [cli.threading.main_thread()])
+    with pytest.raises(_Ended) as ended:
+        cli.run()
+    assert ended.value.code == status
+    assert handlers == [1]  # the exit handlers ran before the end
+    out = flushed[0]
+    if status == 0:
+        assert "usage: imu-model" in out.out
+    else:
+        assert out.err.strip().splitlines()[-1].startswith("error: ")
+
+
+def test_run_exits_as_usual_while_a_thread_of_the_command_works(monkeypatch):
+    # a non-daemon thread still running: the interpreter's own exit waits for it
+    import threading
+
+    gate = threading.Event()
+    t = threading.Thread(target=gate.wait)
+    t.start()
+    try:
+        monkeypatch.setattr(cli.os, "_exit", lambda code: pytest.fail("ended at once"))
+        with pytest.raises(SystemExit) as ended:
+            cli._end(4)
+        assert ended.value.code == 4
+    finally:
+        gate.set()
+        t.join()
+
+
+def test_run_asks_numpy_for_ordinary_pages_unless_the_user_chose(monkeypatch):
+    import atexit
+
+    monkeypatch.setattr(sys, "argv", ["imu-model", "--help"])
+    monkeypatch.setattr(cli.os, "_exit", lambda code: None)
+    monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: None)
+    for given, expected in ((None, "0"), ("1", "1")):
+        if given is None:
+            monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE", raising=False)
+        else:
+            monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", given)
+        cli.run()
+        assert os.environ["NUMPY_MADVISE_HUGEPAGE"] == expected

@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import threading
 import warnings
 
 from .. import __version__, _first_run
 from ..escape import one_line
 from ..exceptions import ImuModelError, ImuModelWarning
 
-__all__ = ["main", "build_parser", "COMMANDS", "PARAM_FLAGS", "EXIT_INTERNAL"]
+__all__ = ["main", "run", "build_parser", "COMMANDS", "PARAM_FLAGS", "EXIT_INTERNAL"]
 
 #: Subcommand modules in the order ``--help`` lists them (module cmd_<name>).
 COMMANDS = (
@@ -171,6 +173,51 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sys.stdout = stdout
         _first_run.notice = None
+
+
+def run() -> None:
+    """The ``imu-model`` program (and ``python -m imu_model``): :func:`main`, then the end.
+
+    Two things only a whole process may decide, both measured on a command that
+    reads 1e7 samples (docs/performance.md):
+
+    - numpy asks the kernel for huge pages for every large array; where the kernel
+      must assemble and clear them on first touch (virtual machines, CI runners), that
+      costs 0.15 s per 80 MB array, and the engine's single streaming passes gain
+      nothing back.  The command asks for ordinary pages unless the user set
+      ``NUMPY_MADVISE_HUGEPAGE`` (numpy's own setting, read when numpy is imported).
+    - the interpreter's orderly teardown (collecting numba's and LLVM's objects)
+      takes 0.2-0.3 s after the work is done.  When main has returned (every output
+      written and closed: outputs are written atomically) and no thread of the
+      command is still working, the exit handlers run, the streams are flushed and
+      the process ends at once with the status; otherwise it exits as usual.
+    """
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's --help, --version and usage errors
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        if exc.code is not None and not isinstance(exc.code, int):
+            print(exc.code, file=sys.stderr)
+    _end(code)
+
+
+def _end(code: int) -> None:
+    """End the process with ``code``: at once when nothing is left to do (see :func:`run`)."""
+    working = [
+        t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon
+    ]
+    if working:
+        raise SystemExit(code)
+    import atexit
+    import contextlib
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        # a closed pipe or stream: nothing more can be said
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
 
 
 class _PipeSafe:
