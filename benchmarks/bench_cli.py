@@ -30,11 +30,11 @@ repository has it; ``none`` to skip) runs the same commands on that revision of
 the package (``git archive`` into a temporary folder, nothing in the work tree
 is touched) and prints the ratios against it.
 
-The commands are run as ``python -m imu_model`` with PYTHONPATH set to the
-package's root, and the data are built through the top-level names
-``imu_model.simulate_log``, ``write_log``, ``generate_model`` and
-``write_noise_model``, so that the benchmark does not depend on the
-package's internal layout.
+The commands are run as ``python -m imu_model`` with PYTHONPATH set to a copy
+of the package byte-compiled as ``pip install`` does (:func:`installed`), and
+the data are built through the top-level names ``imu_model.simulate_log``,
+``write_log``, ``generate_model`` and ``write_noise_model``, so that the
+benchmark does not depend on the package's internal layout.
 
 Run:  nice -n 10 python benchmarks/bench_cli.py [--parts abcd] [--repeat 3] [--samples 1e7]
                                                [--runs 100] [--hours 2] [--baseline REV|none]
@@ -194,6 +194,23 @@ def baseline_tree(rev: str, dest: Path) -> Path | None:
         return None
     with tarfile.open(fileobj=io.BytesIO(data)) as tar:
         tar.extractall(dest, filter="data")
+    return dest
+
+
+def installed(src: Path, dest: Path) -> Path:
+    """A copy of the package of ``src`` in ``dest``, byte-compiled as ``pip install`` does.
+
+    Every side runs from such a copy, as a user's installed package does: a source tree
+    without ``.pyc`` files (PYTHONDONTWRITEBYTECODE, a read-only checkout) would compile
+    every module it imports on every run, which no installed package does and the
+    peer's allantools (installed) does not.
+    """
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(
+        src / "imu_model", dest / "imu_model", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    subprocess.run([PY, "-m", "compileall", "-q", str(dest / "imu_model")], check=True)
     return dest
 
 
@@ -452,13 +469,7 @@ def part_c(ours: Side, base: Side | None, tmp: Path) -> None:
         ),
     ]
     for side in [ours] + ([base] if base is not None else []):
-        inst = tmp / f"install-{side.name}"
-        shutil.copytree(
-            side.src / "imu_model", inst / "imu_model", ignore=shutil.ignore_patterns("__pycache__")
-        )
-        subprocess.run(
-            [PY, "-m", "compileall", "-q", str(inst / "imu_model")], check=True
-        )  # as pip does
+        inst = installed(side.src, tmp / f"first-run-{side.name}")
         home = tmp / f"home-{side.name}"
         home.mkdir()
         env = child_env(inst, None, home)
@@ -668,7 +679,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(args.keep) if args.keep else Path(d)
         tmp.mkdir(parents=True, exist_ok=True)
-        ours = Side("ours", ROOT, tmp / "numba-ours")
+        ours = Side("ours", installed(ROOT, tmp / "install-ours"), tmp / "numba-ours")
         base = None
         rev = args.baseline or ISSUE_BASELINE
         if str(rev).lower() != "none":
@@ -676,7 +687,9 @@ def main(argv=None) -> int:
             if src is None:
                 print(f"baseline revision {rev!r} not available; comparing with the peers only")
             else:
-                base = Side("baseline", src, tmp / "numba-baseline")
+                base = Side(
+                    "baseline", installed(src, tmp / "install-baseline"), tmp / "numba-baseline"
+                )
                 print(f"baseline: revision {rev} of the package (git archive)")
         if "a" in args.parts:
             part_a(ours, base, tmp, args.repeat)
@@ -690,7 +703,9 @@ def main(argv=None) -> int:
                 src = baseline_tree(args.values_rev, tmp / f"values-src-{args.values_rev}")
                 if src is None:
                     raise SystemExit(f"revision {args.values_rev!r} not available")
-                values = Side("values", src, tmp / "numba-values")
+                values = Side(
+                    "values", installed(src, tmp / "install-values"), tmp / "numba-values"
+                )
             part_d(ours, base, tmp, args.repeat, args.hours, args.runs, values)
     print_table()
     load1 = os.getloadavg()
