@@ -67,13 +67,13 @@ def test_the_warm_up_loads_the_variants_the_analysis_calls_and_no_other(estimato
         assert sigs == warm[name], name
     # ... and the warm-up loaded nothing the analysis did not use
     used = {name for name, sigs in warm.items() if sigs}
-    assert "phase_into" in used and "block_lag1_moments" in used
+    assert "phase_into" in used and "_block_lag1_moments" in used
     assert all(len(sigs) == 1 for sigs in warm.values() if sigs)
     wants = {
-        "overlapping,modified": {"lane_sums", "_interleave_into"},
-        "overlapping": {"overlapping_sums_lanes"},
-        "standard": {"standard_sums"},
+        "overlapping,modified": {"_lane_sums", "_interleave_into"},
+        "overlapping": {"_overlapping_sums_lanes"},
+        "standard": {"_standard_sums"},
     }[estimators]
     assert wants <= used
-    kernels = {"lane_sums", "modified_sums", "overlapping_sums_lanes", "standard_sums"}
+    kernels = {"_lane_sums", "_modified_sums", "_overlapping_sums_lanes", "_standard_sums"}
     assert used & kernels == wants & kernels

@@ -13,6 +13,11 @@ the additions pipeline, and for the modified variance the moving sum of
 second differences is restarted exactly at a few chunk boundaries, which
 both breaks the dependency chain and bounds the rounding drift of the
 recursion (it is never longer than N/4 steps).
+
+Each public kernel is a Python function that makes its result and work arrays
+with numpy and hands them to its compiled loop (``_<name>``): numba compiles
+every array constructor a compiled function calls as code of its own (about
+0.1 s each on a first run after an install), and numpy's are already built.
 """
 
 from __future__ import annotations
@@ -51,10 +56,8 @@ def _d2(x, i, m):
 
 
 @njit(cache=True, nogil=True)
-def overlapping_sums(x, ms):
-    """sum_{i=0}^{N-2m-1} (x_{i+2m} - 2 x_{i+m} + x_i)^2 for each m (docs/theory.md §2.1)."""
+def _overlapping_sums(x, ms, out):  # the loop of overlapping_sums
     n = x.shape[0]
-    out = np.zeros(ms.shape[0])
     for k in range(ms.shape[0]):
         m = ms[k]
         n_terms = n - 2 * m
@@ -80,6 +83,12 @@ def overlapping_sums(x, ms):
             a = _d2(x, i, m)
             s0 += a * a
         out[k] = (s0 + s1) + (s2 + s3)
+
+
+def overlapping_sums(x, ms):
+    """sum_{i=0}^{N-2m-1} (x_{i+2m} - 2 x_{i+m} + x_i)^2 for each m (docs/theory.md §2.1)."""
+    out = np.zeros(ms.shape[0])
+    _overlapping_sums(x, ms, out)
     return out
 
 
@@ -108,23 +117,8 @@ def _modified_run(x, m, j0, j1):
 
 
 @njit(cache=True, nogil=True)
-def modified_sums(x, ms):
-    """Modified and overlapping sums in one pass: returns (mod, ovl), each of shape (len(ms),).
-
-    mod[k] = sum_{j=0}^{N-3m} s_j^2 with s_j = sum_{i=j}^{j+m-1} d2_i (docs/theory.md §2.2-2.3),
-    ovl[k] = sum_{i=0}^{N-2m-1} d2_i^2 (the overlapping sum, which needs the same d2_i),
-    where d2_i = x_{i+2m} - 2 x_{i+m} + x_i.
-
-    The recursion s_{j+1} = s_j + d2_{j+m} - d2_j is equivalent to the third
-    difference of the double cumulative sum but keeps the magnitudes of s
-    (a double cumulative sum loses ~N^1.5 eps relative, docs/theory.md §2.3).
-    When the exact restarts are cheap (N - 3m + 1 >= 16 m: at most a fifth more
-    work, for four independent chains) the j range is cut
-    into four chunks that start from an exact O(m) sum and run interleaved.
-    """
+def _modified_sums(x, ms, mod, ovl):  # the loop of modified_sums
     n = x.shape[0]
-    mod = np.zeros(ms.shape[0])
-    ovl = np.zeros(ms.shape[0])
     # np.int64(0), not the literal 0: a literal argument makes numba compile the helpers
     # once more, specialised for it (a second of a first run)
     zero = np.int64(0)
@@ -200,17 +194,31 @@ def modified_sums(x, ms):
             to += d * d
         mod[k] = tm
         ovl[k] = to
+
+
+def modified_sums(x, ms):
+    """Modified and overlapping sums in one pass: returns (mod, ovl), each of shape (len(ms),).
+
+    mod[k] = sum_{j=0}^{N-3m} s_j^2 with s_j = sum_{i=j}^{j+m-1} d2_i (docs/theory.md §2.2-2.3),
+    ovl[k] = sum_{i=0}^{N-2m-1} d2_i^2 (the overlapping sum, which needs the same d2_i),
+    where d2_i = x_{i+2m} - 2 x_{i+m} + x_i.
+
+    The recursion s_{j+1} = s_j + d2_{j+m} - d2_j is equivalent to the third
+    difference of the double cumulative sum but keeps the magnitudes of s
+    (a double cumulative sum loses ~N^1.5 eps relative, docs/theory.md §2.3).
+    When the exact restarts are cheap (N - 3m + 1 >= 16 m: at most a fifth more
+    work, for four independent chains) the j range is cut
+    into four chunks that start from an exact O(m) sum and run interleaved.
+    """
+    mod = np.zeros(ms.shape[0])
+    ovl = np.zeros(ms.shape[0])
+    _modified_sums(x, ms, mod, ovl)
     return mod, ovl
 
 
 @njit(cache=True, nogil=True)
-def standard_sums(x, ms):
-    """Non-overlapping sums: sum_k (x_{(k+2)m} - 2 x_{(k+1)m} + x_{km})^2 for each m.
-
-    k runs over 0 .. floor((N-1)/m) - 2.
-    """
+def _standard_sums(x, ms, out):  # the loop of standard_sums
     n = x.shape[0]
-    out = np.zeros(ms.shape[0])
     for k in range(ms.shape[0]):
         m = ms[k]
         n_terms = (n - 1) // m - 1
@@ -219,6 +227,15 @@ def standard_sums(x, ms):
             d = _d2(x, t * m, m)
             s += d * d
         out[k] = s
+
+
+def standard_sums(x, ms):
+    """Non-overlapping sums: sum_k (x_{(k+2)m} - 2 x_{(k+1)m} + x_{km})^2 for each m.
+
+    k runs over 0 .. floor((N-1)/m) - 2.
+    """
+    out = np.zeros(ms.shape[0])
+    _standard_sums(x, ms, out)
     return out
 
 
@@ -232,26 +249,8 @@ MOMENTS = 18
 
 
 @njit(cache=True, nogil=True)
-def block_lag1_moments(c, ms):
-    """The sums the lag-1 noise identification needs, for block sums of m samples, in one pass.
-
-    ``c`` is a cumulative sum (any c_0) and, for each m = ms[i], the block sums are
-    ``b_k = c_{(k+1)m} - c_{km}``, k < n = (len(c) - 1) // m (n >= 4), with their
-    first and second differences ``z_k = b_{k+1} - b_k`` and ``w_k = z_{k+1} - z_k``.
-    Returns MOMENTS values per m, ``out[MOMENTS i : MOMENTS (i + 1)]``: n, c_{nm},
-    sum_{j=1}^{n-1} c_{jm}, then for b, z and w each ``sum v_k^2`` and
-    ``sum v_k v_{k+1}``, then b_0, b_1, b_{n-2}, b_{n-1}, z_0, z_1, z_{n-3}, z_{n-2},
-    and c_0.  The differences are the doubles numpy's subtract gives; the sums run
-    in sequence (no temporaries, no strided copies).
-
-    Every m walks ``c`` one part (:data:`MOMENT_PART` points) at a time, carrying
-    its sums from part to part: the same operations in the same order as one m
-    at a time, so the same doubles.
-    """
+def _block_lag1_moments(c, ms, out, st):  # the loop of block_lag1_moments
     k_n = ms.shape[0]
-    out = np.empty(MOMENTS * k_n)
-    # per m the loop state: inner, bb, blag, zz, zlag, ww, wlag, bp, zp, wp, e0, bq, zq
-    st = np.empty(13 * k_n)
     for i in range(k_n):
         m = ms[i]
         b0 = c[m] - c[0]
@@ -357,4 +356,27 @@ def block_lag1_moments(c, ms):
         out[o + 15] = st[q + 12]
         out[o + 16] = st[q + 8]
         out[o + 17] = c[0]
+
+
+def block_lag1_moments(c, ms):
+    """The sums the lag-1 noise identification needs, for block sums of m samples, in one pass.
+
+    ``c`` is a cumulative sum (any c_0) and, for each m = ms[i], the block sums are
+    ``b_k = c_{(k+1)m} - c_{km}``, k < n = (len(c) - 1) // m (n >= 4), with their
+    first and second differences ``z_k = b_{k+1} - b_k`` and ``w_k = z_{k+1} - z_k``.
+    Returns MOMENTS values per m, ``out[MOMENTS i : MOMENTS (i + 1)]``: n, c_{nm},
+    sum_{j=1}^{n-1} c_{jm}, then for b, z and w each ``sum v_k^2`` and
+    ``sum v_k v_{k+1}``, then b_0, b_1, b_{n-2}, b_{n-1}, z_0, z_1, z_{n-3}, z_{n-2},
+    and c_0.  The differences are the doubles numpy's subtract gives; the sums run
+    in sequence (no temporaries, no strided copies).
+
+    Every m walks ``c`` one part (:data:`MOMENT_PART` points) at a time, carrying
+    its sums from part to part: the same operations in the same order as one m
+    at a time, so the same doubles.
+    """
+    k_n = ms.shape[0]
+    out = np.empty(MOMENTS * k_n)
+    # per m the loop state: inner, bb, blag, zz, zlag, ww, wlag, bp, zp, wp, e0, bq, zq
+    st = np.empty(13 * k_n)
+    _block_lag1_moments(c, ms, out, st)
     return out

@@ -24,6 +24,9 @@ load is a lane's own row; longer m read the neighbouring lanes of the same copy
 (:func:`lane_sums`), so the copy stays within 1.5 times the phase, and as m
 grows the lanes past the last term drop out (at most 5/8 of the vector work is
 lost at m = N/4, where the scalar kernel's memory streams cost as much).
+
+As in :mod:`imu_model.allan._kernels`, the public kernels make their arrays with
+numpy and call their compiled loops (``_<name>``), which construct none.
 """
 
 from __future__ import annotations
@@ -219,17 +222,8 @@ def _overlapping_steps(typingctx, x, m, t1, acc):
 
 
 @njit(cache=True, nogil=True)
-def overlapping_sums_lanes(x, ms):
-    """:func:`imu_model.allan._kernels.overlapping_sums`, the same doubles, in vector steps.
-
-    The scalar kernel keeps four accumulators (sample i into accumulator i mod 4)
-    to pipeline its additions; here they are the four lanes of one vector, so each
-    step adds the same product to the same accumulator in the same order, and the
-    tail and the final (s0 + s1) + (s2 + s3) are the scalar kernel's.
-    """
+def _overlapping_sums_lanes(x, ms, out, acc):  # the loop of overlapping_sums_lanes
     n = x.shape[0]
-    out = np.zeros(ms.shape[0])
-    acc = np.zeros(OVERLAP_LANES)
     for k in range(ms.shape[0]):
         m = ms[k]
         n_terms = n - 2 * m
@@ -242,6 +236,19 @@ def overlapping_sums_lanes(x, ms):
             a = _d2(x, i, m)
             s0 += a * a
         out[k] = (s0 + acc[1]) + (acc[2] + acc[3])
+
+
+def overlapping_sums_lanes(x, ms):
+    """:func:`imu_model.allan._kernels.overlapping_sums`, the same doubles, in vector steps.
+
+    The scalar kernel keeps four accumulators (sample i into accumulator i mod 4)
+    to pipeline its additions; here they are the four lanes of one vector, so each
+    step adds the same product to the same accumulator in the same order, and the
+    tail and the final (s0 + s1) + (s2 + s3) are the scalar kernel's.
+    """
+    out = np.zeros(ms.shape[0])
+    acc = np.zeros(OVERLAP_LANES)
+    _overlapping_sums_lanes(x, ms, out, acc)
     return out
 
 
@@ -262,40 +269,9 @@ BLOCK_ROWS = 8192
 
 
 @njit(cache=True, nogil=True)
-def lane_sums(w, xt, lc, ms, jl, jo):
-    """Modified sums over the terms j in [0, jl[k]) of ``w``, overlapping ones over [0, jo[k]).
-
-    (jo[k] >= jl[k]: the overlapping terms past jl[k] are added in sequence after the lanes.)
-
-    ``xt`` = the lane copy of ``w`` with lanes starting every ``lc`` (at least lc + 1
-    rows), 1 <= jl[k] <= 8 lc.  Lane c covers j in [c lc, (c+1) lc), starting from
-    the exact window sum s_{c lc}; lane cp = (jl - 1) // lc ends at jl, lanes above
-    it have no term (they step on other data, and are dropped).
-
-    Where the copy has the rows (lc + 3m: its padding, for m up to lc / 6) step t
-    reads x_{j + k m} at row t + k m of its own lane.  For longer m, with
-    k m = q lc + r, x_{j + k m} is lane c + q at row t + r, or lane c + q + 1 at row
-    t + r - lc once that passes the copy's length: one vector load at the offset
-    8 r + q, or 8 (r - lc) + q + 1, the same for all eight lanes.  (Only lanes with
-    no term would read past the eighth lane.)  Every lane's last step also forms s
-    for the next j, which nothing uses.
-
-    The steps run block by block (:data:`BLOCK_ROWS`), every m through one block
-    before the next: each lane still takes its steps in order on its own state,
-    so the sums are the doubles of one m at a time.
-    """
+def _lane_sums(w, xt, lc, ms, jl, jo, mod, ovl, state, tails, part, lags):  # the loop of lane_sums
     k_n = ms.shape[0]
     rows = xt.shape[0] // LANES
-    mod = np.zeros(k_n)
-    ovl = np.zeros(k_n)
-    # per m: one row of 24 (sum s^2, sum d2^2, s per lane), the partial lane's two sums,
-    # its index and steps, and for each lag k m its two offsets and the step that switches;
-    # flat arrays and slices only: a 2-D array would pull numba's shape-error machinery
-    # into the compilation (seconds on a first run)
-    state = np.zeros(24 * k_n)
-    tails = np.zeros(2 * k_n)
-    part = np.empty(2 * k_n, dtype=np.int64)
-    lags = np.empty(9 * k_n, dtype=np.int64)
     for k in range(k_n):
         m = ms[k]
         cp = (jl[k] - 1) // lc
@@ -359,6 +335,42 @@ def lane_sums(w, xt, lc, ms, jl, jo):
             d = _d2(w, i, m)
             to += d * d
         ovl[k] = to
+
+
+def lane_sums(w, xt, lc, ms, jl, jo):
+    """Modified sums over the terms j in [0, jl[k]) of ``w``, overlapping ones over [0, jo[k]).
+
+    (jo[k] >= jl[k]: the overlapping terms past jl[k] are added in sequence after the lanes.)
+
+    ``xt`` = the lane copy of ``w`` with lanes starting every ``lc`` (at least lc + 1
+    rows), 1 <= jl[k] <= 8 lc.  Lane c covers j in [c lc, (c+1) lc), starting from
+    the exact window sum s_{c lc}; lane cp = (jl - 1) // lc ends at jl, lanes above
+    it have no term (they step on other data, and are dropped).
+
+    Where the copy has the rows (lc + 3m: its padding, for m up to lc / 6) step t
+    reads x_{j + k m} at row t + k m of its own lane.  For longer m, with
+    k m = q lc + r, x_{j + k m} is lane c + q at row t + r, or lane c + q + 1 at row
+    t + r - lc once that passes the copy's length: one vector load at the offset
+    8 r + q, or 8 (r - lc) + q + 1, the same for all eight lanes.  (Only lanes with
+    no term would read past the eighth lane.)  Every lane's last step also forms s
+    for the next j, which nothing uses.
+
+    The steps run block by block (:data:`BLOCK_ROWS`), every m through one block
+    before the next: each lane still takes its steps in order on its own state,
+    so the sums are the doubles of one m at a time.
+    """
+    k_n = ms.shape[0]
+    mod = np.zeros(k_n)
+    ovl = np.zeros(k_n)
+    # per m: one row of 24 (sum s^2, sum d2^2, s per lane), the partial lane's two sums,
+    # its index and steps, and for each lag k m its two offsets and the step that switches;
+    # flat arrays and slices only: a 2-D array would pull numba's shape-error machinery
+    # into the compilation (seconds on a first run)
+    state = np.zeros(24 * k_n)
+    tails = np.zeros(2 * k_n)
+    part = np.empty(2 * k_n, dtype=np.int64)
+    lags = np.empty(9 * k_n, dtype=np.int64)
+    _lane_sums(w, xt, lc, ms, jl, jo, mod, ovl, state, tails, part, lags)
     return mod, ovl
 
 
