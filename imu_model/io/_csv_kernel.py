@@ -69,6 +69,8 @@ __all__ = [
     "R_FIELD",
     "R_A",
     "R_B",
+    "R_ENDP",
+    "R_SIZE",
     "parse_lines",
     "quotient",
     "exact_quotient",
@@ -96,6 +98,9 @@ R_NDEFER = 4  # entries used in ``deferred``
 R_FIELD = 5  # on error: 0-based field index
 R_A = 6  # on error: start byte of the offending field (or line)
 R_B = 7  # on error: end byte
+R_ENDP = 8  # scratch: strtod's end pointer (a slot here, not an array of the kernel's own)
+#: Length of ``res``.
+R_SIZE = 9
 
 _NL = 10
 _CR = 13
@@ -369,7 +374,7 @@ def parse_lines(buf, stop, delim, n_fields, target, out, skips, deferred, use_st
         the field ends at the next field end.
     use_strtod : bool
         Whether the C ``strtod`` may be called for slow-path fields.
-    res : int64 array (8,)
+    res : int64 array (R_SIZE,)
         State in and out (``R_*`` slots).
 
     Returns
@@ -386,7 +391,6 @@ def parse_lines(buf, stop, delim, n_fields, target, out, skips, deferred, use_st
     skip_cap = skips.shape[0]
     defer_cap = deferred.shape[0]
     base = buf.ctypes.data
-    endp = np.zeros(1, dtype=np.int64)  # strtod's end pointer
     status = ST_DONE
     while i < stop:
         if row >= cap:
@@ -515,8 +519,8 @@ def parse_lines(buf, stop, delim, n_fields, target, out, skips, deferred, use_st
                         if ok and neg:
                             v = -v
                     if not ok and use_strtod:
-                        v = _strtod(base + a, endp.ctypes.data)
-                        ok = endp[0] == base + i
+                        v = _strtod(base + a, res.ctypes.data + 8 * R_ENDP)
+                        ok = res[R_ENDP] == base + i
                     if not ok:
                         deferred[ndefer, 0] = t
                         deferred[ndefer, 1] = row

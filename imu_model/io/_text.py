@@ -469,7 +469,7 @@ def _parse_stream(
     skips = np.empty(1024, dtype=np.int64)
     deferred = np.empty((64 * n_fields, 3), dtype=np.int64)
     use_strtod = _strtod_usable()
-    res = np.zeros(8, dtype=np.int64)
+    res = np.zeros(_k.R_SIZE, dtype=np.int64)
     res[_k.R_POS] = pre.data_start
     res[_k.R_LINE] = pre.data_line - 1
     carry_limit = _CHUNK // 4

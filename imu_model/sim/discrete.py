@@ -414,6 +414,7 @@ class DiscreteAxisModel:
             out,
             _NO_STATES,
             0,
+            np.empty(self.phi.shape[0]),
         )
         return out
 
@@ -425,12 +426,12 @@ _NO_STATES = np.empty((0, 0))
 
 
 @njit(cache=True, nogil=True)
-def _draw_axis(rng, phi, sq, h, s0, sv, out, states, record_every):  # pragma: no cover - compiled
+def _draw_axis(rng, phi, sq, h, s0, sv, out, states, record_every, x):  # pragma: no cover
     # One realization of y[k] = h . x[k] + sv e0[k], x[k+1] = phi x[k] + sq e[k]
     # (independent scalar states), x[0] ~ N(0, s0^2).  When record_every > 0
-    # the states x[0], x[r], x[2r], ... are written to ``states``.
+    # the states x[0], x[r], x[2r], ... are written to ``states``.  ``x``: room for the
+    # states, from the caller (an array made here would be one more thing to compile)
     ns = phi.shape[0]
-    x = np.empty(ns)
     for j in range(ns):
         x[j] = s0[j] * rng.standard_normal()
     n = out.shape[0]
@@ -594,7 +595,8 @@ def simulate_model_states(
     for a, (name, m) in enumerate(zip(axes, ms, strict=True)):
         col = np.empty(n)
         rec = np.empty((n // every + 1, m.n_states))
-        _draw_axis(gen, m.phi, np.sqrt(m.q), m.h, np.sqrt(m.p0), math.sqrt(m.rd), col, rec, every)
+        sq, s0, x = np.sqrt(m.q), np.sqrt(m.p0), np.empty(m.phi.shape[0])
+        _draw_axis(gen, m.phi, sq, m.h, s0, math.sqrt(m.rd), col, rec, every, x)
         rates[:, a] = col
         states[name] = rec
     return rates, states
