@@ -118,6 +118,8 @@ def test_run_ends_the_process_with_mains_status_after_flushing(
     monkeypatch.setattr(cli.os, "_exit", fake_exit)
     monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: handlers.append(1))
     monkeypatch.setattr(cli.threading, "enumerate", lambda: [cli.threading.main_thread()])
+    monkeypatch.setattr(cli.sys, "gettrace", lambda: None)  # (under coverage or a debugger)
+    monkeypatch.setattr(cli.sys, "getprofile", lambda: None)
     with pytest.raises(_Ended) as ended:
         cli.run()
     assert ended.value.code == status
@@ -144,6 +146,21 @@ def test_run_exits_as_usual_while_a_thread_of_the_command_works(monkeypatch):
     finally:
         gate.set()
         t.join()
+
+
+def test_run_exits_as_usual_under_a_profiler(tmp_path):
+    # python -m cProfile -o F -m imu_model ...: the profile is written after the program
+    import subprocess
+
+    out = tmp_path / "p.prof"
+    res = subprocess.run(
+        [sys.executable, "-m", "cProfile", "-o", str(out), "-m", "imu_model", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    assert out.stat().st_size > 0
 
 
 def test_run_asks_numpy_for_ordinary_pages_unless_the_user_chose(monkeypatch):

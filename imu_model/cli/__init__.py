@@ -188,9 +188,10 @@ def run() -> None:
       ``NUMPY_MADVISE_HUGEPAGE`` (numpy's own setting, read when numpy is imported).
     - the interpreter's orderly teardown (collecting numba's and LLVM's objects)
       takes 0.2-0.3 s after the work is done.  When main has returned (every output
-      written and closed: outputs are written atomically) and no thread of the
-      command is still working, the exit handlers run, the streams are flushed and
-      the process ends at once with the status; otherwise it exits as usual.
+      written and closed: outputs are written atomically), no thread of the
+      command is still working and no profiler or tracer waits for the end, the
+      exit handlers run, the streams are flushed and the process ends at once with
+      the status; otherwise it exits as usual.
     """
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     try:
@@ -207,7 +208,8 @@ def _end(code: int) -> None:
     working = [
         t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon
     ]
-    if working:
+    # a profiler or tracer (python -m cProfile, a debugger) reports after the program ends
+    if working or sys.getprofile() is not None or sys.gettrace() is not None:
         raise SystemExit(code)
     import atexit
     import contextlib
