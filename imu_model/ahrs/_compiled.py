@@ -4,6 +4,12 @@ The Monte Carlo runs the equations of :meth:`imu_model.ahrs.filter.AttitudeFilte
 for every run in one compiled loop (numpy's per-call overhead on 9x9 matrices would
 make a one-hour run of 50 filters take minutes); tests/test_ahrs.py checks that a run
 through this kernel and through the filterpy filter agree to rounding.
+
+No array is created inside the compiled functions: :func:`mc_run` allocates every
+buffer with numpy and passes it down.  numba compiles each distinct constructor
+call (``np.zeros((n, m))``, ``np.empty(4)``, ``np.full((1, 1), x)``, ...) as an
+implementation of its own, 0.1-0.2 s of CPU each on a cold cache, for arrays of a
+few numbers.
 """
 
 from __future__ import annotations
@@ -54,11 +60,9 @@ def _nb_dcm(q, C):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _nb_rotvec(qt, qe, out):  # pragma: no cover - compiled
-    # dtheta with qt = exp(dtheta) * qe
-    c = np.empty(4)
+def _nb_rotvec(qt, qe, out, c, d):  # pragma: no cover - compiled
+    # dtheta with qt = exp(dtheta) * qe; c, d: 4-vector scratch
     c[0], c[1], c[2], c[3] = qe[0], -qe[1], -qe[2], -qe[3]
-    d = np.empty(4)
     _nb_qmul(qt, c, d)
     if d[0] < 0:
         for i in range(4):
@@ -74,27 +78,26 @@ def _nb_wrap(a):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _nb_update(P, H, R, z, dx, q, b, wk):  # pragma: no cover - compiled
+def _nb_update(P, H, R, z, dx, q, b, wk, qn, PHt, S, Si, K):  # pragma: no cover - compiled
     # Kalman update of the error state (prior mean 0) with m = len(z) <= 3
     # measurements, then injection into the nominal quaternion and biases.
     # P - K S K^T equals filterpy's Joseph form for the optimal gain.
+    # Scratch: wk, qn (4), PHt, K (n x 3), S, Si (3 x 3); only their leading m
+    # columns (m x m block) are used, and every entry read is written first.
     n = P.shape[0]
     m = z.shape[0]
-    PHt = np.zeros((n, m))
     for i in range(n):
         for j in range(m):
             acc = 0.0
             for k in range(n):
                 acc += P[i, k] * H[j, k]
             PHt[i, j] = acc
-    S = np.zeros((3, 3))
     for i in range(m):
         for j in range(m):
             acc = R[i, j]
             for k in range(n):
                 acc += H[i, k] * PHt[k, j]
             S[i, j] = acc
-    Si = np.zeros((3, 3))
     if m == 1:
         Si[0, 0] = 1.0 / S[0, 0]
     else:
@@ -119,7 +122,6 @@ def _nb_update(P, H, R, z, dx, q, b, wk):  # pragma: no cover - compiled
         Si[2, 0] = (d * h - e * g) / det
         Si[2, 1] = (bb * g - a * h) / det
         Si[2, 2] = (a * e - bb * d) / det
-    K = np.zeros((n, m))
     for i in range(n):
         for j in range(m):
             acc = 0.0
@@ -140,7 +142,6 @@ def _nb_update(P, H, R, z, dx, q, b, wk):  # pragma: no cover - compiled
             P[i, j] = v
             P[j, i] = v
     _nb_qexp(dx[0], dx[1], dx[2], wk)
-    qn = np.empty(4)
     _nb_qmul(wk, q, qn)
     # element by element: a slice assignment makes numba compile its shape-mismatch error
     # message (string formatting machinery), seconds of first-run compilation for 4 numbers
@@ -152,12 +153,11 @@ def _nb_update(P, H, R, z, dx, q, b, wk):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _nb_nees(e, P, lo, hi):  # pragma: no cover - compiled
+def _nb_nees(e, P, lo, hi, A, x):  # pragma: no cover - compiled
     # e[lo:hi]^T P[lo:hi, lo:hi]^-1 e[lo:hi] by Cholesky of the unit-diagonal
-    # scaled matrix (bias and angle variances differ by many decades)
+    # scaled matrix (bias and angle variances differ by many decades);
+    # scratch A (>= m x m) and x (>= m), whose leading block is written first
     m = hi - lo
-    A = np.empty((m, m))
-    x = np.empty(m)
     for i in range(m):
         si = 1.0 / math.sqrt(P[lo + i, lo + i])
         x[i] = e[lo + i] * si
@@ -197,7 +197,7 @@ def _nb_heading_var(Ct, P):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def mc_run(
+def _mc_run(
     dangle,
     acc,
     head,
@@ -219,36 +219,44 @@ def mc_run(
     head_var,
     tilt,
     P,
+    b,
+    dx,
+    wk,
+    qm,
+    Cm,
+    C,
+    Ct,
+    M,
+    MPbb,
+    H,
+    Hh,
+    z,
+    zh,
+    Racc,
+    Rh,
+    e,
+    rv,
+    PHt,
+    S,
+    Si,
+    K,
+    A,
+    x,
 ):  # pragma: no cover - compiled
     """One run of AttitudeFilter.step over all steps, using the structure of Phi:
     [[I, M], [0, D]] with M = -C a_tb and D = diag(d_bb) (independent bias states).
 
     Writes NEES (full, attitude, bias), heading error and variance, tilt
     error^2 and variance at ``eval_idx`` steps; ``P`` holds P0 on entry and
-    the final covariance on exit.  Returns nothing; q0 is updated in place."""
+    the final covariance on exit.  Returns nothing; q0 is updated in place.
+    The arguments after ``P`` are the work arrays of :func:`_work_arrays`."""
     steps = dangle.shape[0]
     nb = d_bb.shape[0]
     n = 3 + nb
     q = q0
-    b = np.zeros(nb)
-    dx = np.zeros(n)
-    wk = np.empty(4)
-    qm = np.empty(4)
-    Cm = np.empty((3, 3))
-    C = np.empty((3, 3))
-    Ct = np.empty((3, 3))
-    M = np.empty((3, nb))
-    MPbb = np.empty((3, nb))
-    H = np.zeros((3, n))
-    Hh = np.zeros((1, n))
-    z = np.empty(3)
-    zh = np.empty(1)
-    Racc = np.zeros((3, 3))
     for i in range(3):
         Racc[i, i] = r_acc[i]
-    Rh = np.full((1, 1), r_head)
-    e = np.empty(n)
-    rv = np.empty(3)
+    Rh[0, 0] = r_head
     for i in range(P.shape[0]):
         for j in range(P.shape[1]):
             P[i, j] = P0[i, j]
@@ -316,7 +324,7 @@ def mc_run(
             H[i, 0] = C[1, i] * G0
             H[i, 1] = -C[0, i] * G0
             H[i, 2] = 0.0
-        _nb_update(P, H, Racc, z, dx, q, b, wk)
+        _nb_update(P, H, Racc, z, dx, q, b, wk, qm, PHt, S, Si, K)
         if use_head:
             _nb_dcm(q, C)
             dd = C[0, 0] ** 2 + C[1, 0] ** 2
@@ -324,19 +332,19 @@ def mc_run(
             Hh[0, 1] = -C[1, 0] * C[2, 0] / dd
             Hh[0, 2] = 1.0
             zh[0] = _nb_wrap(head[k - 1] - math.atan2(C[1, 0], C[0, 0]))
-            _nb_update(P, Hh, Rh, zh, dx, q, b, wk)
+            _nb_update(P, Hh, Rh, zh, dx, q, b, wk, qm, PHt, S, Si, K)
         # ---- evaluation
         if e_i < eval_idx.shape[0] and k == eval_idx[e_i]:
-            _nb_rotvec(q_true[k], q, rv)
+            _nb_rotvec(q_true[k], q, rv, wk, qm)
             e[0], e[1], e[2] = rv[0], rv[1], rv[2]
             for j in range(nb):
                 e[3 + j] = bias_true[k, j] - b[j]
             # np.int64(...): plain integer bounds, one compiled _nb_nees (literal 0 and 3
             # would make numba compile a specialization per literal, 3 in all)
             lo0, lo3 = np.int64(0), np.int64(3)
-            nees[e_i, 0] = _nb_nees(e, P, lo0, n)
-            nees[e_i, 1] = _nb_nees(e, P, lo0, lo3)
-            nees[e_i, 2] = _nb_nees(e, P, lo3, n) if nb > 0 else 0.0
+            nees[e_i, 0] = _nb_nees(e, P, lo0, n, A, x)
+            nees[e_i, 1] = _nb_nees(e, P, lo0, lo3, A, x)
+            nees[e_i, 2] = _nb_nees(e, P, lo3, n, A, x) if nb > 0 else 0.0
             _nb_dcm(q_true[k], Ct)
             _nb_dcm(q, C)
             head_err[e_i + 1] = _nb_wrap(
@@ -346,3 +354,48 @@ def mc_run(
             tilt[e_i, 0] = e[0] * e[0] + e[1] * e[1]
             tilt[e_i, 1] = P[0, 0] + P[1, 1]
             e_i += 1
+
+
+def _work_arrays(n):
+    """The work arrays of :func:`_mc_run` for n error states (3 attitude + n - 3 bias),
+    in its argument order.
+
+    Zeroed: the bias estimate b (the filter starts from zero bias), the bias
+    columns of the Jacobians H and Hh (the loop writes their attitude columns
+    only) and the off-diagonal of the accelerometer noise Racc; the others are
+    written before they are read.
+    """
+    nb = n - 3
+    return (
+        np.zeros(nb),  # b
+        np.zeros(n),  # dx
+        np.empty(4),  # wk
+        np.empty(4),  # qm
+        np.empty((3, 3)),  # Cm
+        np.empty((3, 3)),  # C
+        np.empty((3, 3)),  # Ct
+        np.empty((3, nb)),  # M
+        np.empty((3, nb)),  # MPbb
+        np.zeros((3, n)),  # H
+        np.zeros((1, n)),  # Hh
+        np.empty(3),  # z
+        np.empty(1),  # zh
+        np.zeros((3, 3)),  # Racc
+        np.empty((1, 1)),  # Rh
+        np.empty(n),  # e
+        np.empty(3),  # rv
+        np.empty((n, 3)),  # PHt
+        np.empty((3, 3)),  # S
+        np.empty((3, 3)),  # Si
+        np.empty((n, 3)),  # K
+        np.empty((n, n)),  # A
+        np.empty(n),  # x
+    )
+
+
+def mc_run(*args):
+    """:func:`_mc_run` on ``args`` (its arguments from ``dangle`` to ``P``), with its work
+    arrays allocated here by numpy: one set per call, so that runs on other threads
+    share none."""
+    P = args[-1]
+    _mc_run(*args, *_work_arrays(P.shape[0]))
