@@ -60,7 +60,6 @@ from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
-import scipy.optimize
 
 from .._arrays import FloatArray
 from ..exceptions import InputError
@@ -133,6 +132,8 @@ def gauss_markov_peak(estimator: str = "overlapping") -> tuple[float, float]:
     docs/theory.md §3.1-3.2: AVAR peaks at 1.8926 Tc with ADEV 0.6174 sigma; MVAR
     at 1.5647 Tc with MDEV 0.5099 sigma.
     """
+    import scipy.optimize  # (0.1 s to import, for this one search)
+
     f = gauss_markov_mvar if check_estimator(estimator) == "modified" else gauss_markov_avar
     res = scipy.optimize.minimize_scalar(
         lambda lx: -float(f(1.0, 1.0, math.exp(lx))),
