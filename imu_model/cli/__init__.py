@@ -179,7 +179,7 @@ def run() -> None:
     """The ``imu-model`` program (and ``python -m imu_model``): :func:`main`, then the end.
 
     Two things only a whole process may decide, both measured on a command that
-    reads 1e7 samples (docs/performance.md):
+    reads 1e7 samples (README, `imu-model analyze`, "The whole command"):
 
     - numpy asks the kernel for huge pages for every large array; where the kernel
       must assemble and clear them on first touch (virtual machines, CI runners), that
