@@ -17,7 +17,9 @@ For each correlation time Tc and log length T (in Tc) it identifies the GM as
 means (imu_model/identify/spectral.py; ``--curve-only``: the Allan-curve fit without them),
 and reports the median |relative error| of sigma and Tc over all seeds (a GM not found, i.e.
 modelled as the random walk it cannot be told from, counts as a 100 % error) and over the
-seeds that found it, the share of seeds whose 95 % interval covers the truth (a GM not
+seeds that found it, the share of seeds whose 95 % interval covers the truth (a GM whose Tc
+the data bound from below only, modelled as a random walk, has the one-sided intervals
+[lower end, infinity) of sigma and Tc that ``SpectralFit.gm_lower`` gives; any other GM not
 found counts as a miss), and the share of seeds where the GM was kept.  The first
 ``--adev-seeds`` seeds of each cell also get the full fit (the curve fit of the other terms
 beside the GM), whose model ADEV is compared with the truth's.
@@ -178,6 +180,9 @@ def run_one(
             rec["tc_fit"], rec["tc_ci"] = sf.values["gm_tc"], list(sf.tc_ci)
         else:
             rec["gm_null"] = sf.gm_null
+            if sf.gm_lower is not None:  # bounded from below only: one-sided intervals
+                rec["sigma_ci"] = [sf.gm_lower[0], math.inf]
+                rec["tc_ci"] = [sf.gm_lower[1], math.inf]
     if full or blocks is None:
         t0 = time.process_time()
         with warnings.catch_warnings():
@@ -318,7 +323,8 @@ def print_table(rows: list[dict]) -> list[str]:
     print(
         "median |rel. error| over all seeds (a GM not found, i.e. modelled as a random walk,"
         " counts 100 %) and over the seeds that found it (|found); cover = 95 % interval"
-        " covers the truth (a GM not found is a miss; |fnd: among the seeds that found it);"
+        " covers the truth (a GM bounded from below only: its one-sided interval; another"
+        " GM not found is a miss; |fnd: among the seeds that found it);"
         " CRB = median |error| at the Cramer-Rao bound of this sensor"
         " (white noise included); ideal = the AR(1) MLE of the noise-free GM (its bound is"
         " 0.674 sqrt(2 Tc/T)); ADEV ok = share of the fully fitted seeds (nA) whose model ADEV"

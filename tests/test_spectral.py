@@ -117,8 +117,10 @@ def _errors(tc: float, length: float, seeds, rate: float = 10.0):
         if "gm_tc" not in f.values:
             errs_s.append(1.0)
             errs_t.append(1.0)
-            cover_s.append(False)
-            cover_t.append(False)
+            # a GM bounded from below only: its one-sided intervals [lower, infinity)
+            low = f.gm_lower if f.gm_lower is not None else (math.inf, math.inf)
+            cover_s.append(low[0] <= sigma)
+            cover_t.append(low[1] <= tc)
             continue
         found += 1
         s, t = math.sqrt(f.values["gm_sigma2"]), f.values["gm_tc"]
@@ -196,6 +198,23 @@ def test_gm_beyond_the_log_is_a_random_walk():
     f = sp.spectral_fit(_blocks(terms, 10.0, 2000.0, 7), force_gm=True)
     assert f.terms == ("bias_random_walk",) and RANDOM_WALK_WORDS in f.gm_null
     assert math.sqrt(f.values["bias_random_walk"]) == pytest.approx(k, rel=0.3)
+    # what the data do say: sigma and Tc bounded from below only, both floors under the
+    # truth and said in the reason
+    sigma_lo, tc_lo = f.gm_lower
+    assert 0 < sigma_lo < k * math.sqrt(tc / 2) and 0 < tc_lo < tc
+    assert tc_lo < 2000.0  # a floor the log supports, not the end of the search
+    assert f"Tc >= {tc_lo:.3g} s" in f.gm_null and f.sigma_ci is None and f.tc_ci is None
+
+
+@pytest.mark.slow
+def test_gm_interval_coverage_at_20_tc_counts_the_one_sided_bounds():
+    # 60 seeds at 20 Tc, where a fifth of the logs do not bound Tc from above (modelled as a
+    # random walk, with the lower ends of sigma and Tc): the intervals, one-sided where Tc
+    # is unbounded, cover the truth in >= 85 % of the seeds (a true 95 % falls below 85 %
+    # of 60 with probability 2e-3)
+    _, _, cs, ct, found = _errors(5.0, 20.0, range(300, 360))
+    assert found < 60  # the case is exercised
+    assert cs >= 0.85 and ct >= 0.85, (found, cs, ct)
 
 
 def test_fit_curve_with_block_means_holds_the_likelihood_gm(tmp_path):

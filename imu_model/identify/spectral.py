@@ -131,6 +131,10 @@ class SpectralFit:
         ``bias_random_walk``: squared IEEE 952 coefficients; ``gm_sigma2`` and ``gm_tc``).
     sigma_ci, tc_ci : (float, float) or None
         95 % profile-likelihood intervals of the GM's sigma and Tc.
+    gm_lower : (float, float) or None
+        For a GM the data bound from below only (its Tc not bounded above: modelled as
+        a random walk, ``gm_null``): the lower ends of the 95 % profile-likelihood
+        intervals of its sigma and Tc; the upper ends are infinite.
     reason : str
         Why this model, in words.
     criteria : dict
@@ -150,6 +154,7 @@ class SpectralFit:
     block_s: float
     sigma_ci: tuple[float, float] | None = None
     tc_ci: tuple[float, float] | None = None
+    gm_lower: tuple[float, float] | None = None
     gm_null: str | None = None
     #: Variance of each squared coefficient of ``values`` (N^2, B^2, K^2, gm_sigma2) from the
     #: Whittle information at the estimate, Tc held (for the intervals of held terms).
@@ -421,9 +426,12 @@ def _tc_interval(pg: _Periodogram, m: _Model, nll0: float, tc: float) -> tuple[f
     return ends[0], ends[1]
 
 
-def _sigma_interval(m: _Model, nll0: float, u0: np.ndarray, tc0: float) -> tuple[float, float]:
-    """Profile-likelihood interval of sigma^2: -ln L minimised over Tc and the other
-    coefficients at each fixed sigma^2, where it rises by CHI2_95 / 2."""
+def _sigma_interval(
+    m: _Model, nll0: float, u0: np.ndarray, tc0: float, sides=(-1.0, 1.0)
+) -> tuple[float, ...]:
+    """Profile-likelihood interval of sigma: -ln L minimised over Tc and the other
+    coefficients at each fixed sigma^2, where it rises by CHI2_95 / 2 (its lower end
+    alone for ``sides=(-1.0,)``)."""
     level = nll0 + CHI2_95 / 2.0
     k = len(m.names) - 1
     g0 = m.pg.gm(tc0)
@@ -451,7 +459,7 @@ def _sigma_interval(m: _Model, nll0: float, u0: np.ndarray, tc0: float) -> tuple
 
     ends = []
     ls0 = math.log(sig2_0)
-    for side in (-1.0, 1.0):
+    for side in sides:
         step, prev, end = 0.25, ls0, None
         for _ in range(24):
             cur = prev + side * step
@@ -463,7 +471,7 @@ def _sigma_interval(m: _Model, nll0: float, u0: np.ndarray, tc0: float) -> tuple
                 break
             prev = cur
         ends.append(math.exp(prev if end is None else end))
-    return math.sqrt(ends[0]), math.sqrt(ends[1])
+    return tuple(math.sqrt(e) for e in ends)
 
 
 def spectral_fit(
@@ -506,6 +514,7 @@ def spectral_fit(
         fits[s] = (2.0 * v + sum(PENALTY[t] for t in s), v, u, tc, m)
     best = min(fits, key=lambda s: fits[s][0])
     gm_null = None
+    gm_lower = None
     notes = []
     flicker = [s for s in fits if "bias_instability" in s and "gauss_markov" not in s]
     if "gauss_markov" in best and flicker and not force_gm:
@@ -547,13 +556,19 @@ def spectral_fit(
             fits[rw_set] = (2.0 * vr + sum(PENALTY[t] for t in rw_set), vr, ur, None, mr)
         rise = 2.0 * (fits[rw_set][1] - nll)
         if rise < RW_RISE:
+            # what the data do say about such a GM: a floor under its sigma and Tc
+            gm_lower = (
+                _sigma_interval(m, nll, u, tc, sides=(-1.0,))[0],
+                _tc_interval(pg, m, nll, tc)[0],
+            )
             gm_null = (
                 f"its correlation time is not bounded by the data: the likelihood puts Tc at"
                 f" {tc:.3g} s, but a rate random walk (the Tc -> infinity limit of a"
                 f" Gauss-Markov term) explains the block means as well (2 ln L rises by"
                 f" {max(rise, 0.0):.2f}, a bounded Tc needs {RW_RISE:.2f}) over the"
                 f" {pg.length:.3g} s log; such a GM is {RANDOM_WALK_WORDS}, so it is modelled"
-                " as bias_random_walk"
+                f" as bias_random_walk (the data bound it from below only: Tc >= {gm_lower[1]:.3g}"
+                " s, 95 % profile likelihood)"
             )
             best = rw_set
             crit, nll, u, tc, m = fits[best]
@@ -593,6 +608,7 @@ def spectral_fit(
         block_s=pg.b,
         sigma_ci=sigma_ci,
         tc_ci=tc_ci,
+        gm_lower=gm_lower,
         gm_null=gm_null,
         variances=variances,
     )
