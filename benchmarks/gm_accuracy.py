@@ -72,6 +72,7 @@ from imu_model.identify.fit import fit_curve  # noqa: E402
 from imu_model.identify.spectral import (  # noqa: E402
     FLICKER_MARGIN,
     gm_cramer_rao,
+    gm_cramer_rao_cov,
     spectral_fit,
 )
 from imu_model.names import TERMS  # noqa: E402
@@ -124,6 +125,33 @@ def ideal_ou(tc: float, length: float, sigma: float, seed: int) -> tuple[float, 
     tc_hat = -dt / math.log(ph) if 0.0 < ph < 1.0 else math.inf
     q = 2.0 * sigma**2 / tc
     return math.sqrt(q * tc_hat / 2.0), tc_hat
+
+
+def adev_bound(tc: float, length: float, visibility: float, tau_max: float) -> float:
+    """The largest share of seeds whose model ADEV at ``tau_max`` (the longest fitted tau) is
+    within x ADEV_LIMIT of the truth, at the Cramer-Rao bound: an efficient estimator's
+    ln ADEV(tau_max) is normal with variance g' C g / 4 (the delta method, C the bound's
+    covariance of (ln N^2, ln sigma^2, ln Tc), g the gradient of ln AVAR).  A bound on the
+    ADEV column, which asks it of every fitted tau."""
+    from statistics import NormalDist
+
+    n = int(round(length * tc * RATE_HZ))
+    tau0 = 1.0 / RATE_HZ
+    sigma = gm_sigma(tc, visibility)
+    cov = gm_cramer_rao_cov(n, tau0, N_WHITE, sigma, tc)
+    m = np.array([int(round(tau_max / tau0))], dtype=np.int64)
+
+    def ln_avar(p: np.ndarray) -> float:
+        terms = NoiseTerms(
+            noise_density=math.exp(p[0] / 2), gauss_markov=((math.exp(p[1] / 2), math.exp(p[2])),)
+        )
+        return math.log(float(th.allan_variance(terms, "overlapping", tau0=tau0, m=m)[0]))
+
+    p0 = np.array([2 * math.log(N_WHITE), 2 * math.log(sigma), math.log(tc)])
+    h = 1e-5
+    g = np.array([(ln_avar(p0 + h * e) - ln_avar(p0 - h * e)) / (2 * h) for e in np.eye(3)])
+    sd = 0.5 * math.sqrt(float(g @ cov @ g))
+    return 2.0 * NormalDist().cdf(math.log(ADEV_LIMIT) / sd) - 1.0
 
 
 def cramer_rao(tc: float, length: float, visibility: float) -> tuple[float, float]:
@@ -306,6 +334,11 @@ def summarise(records: list[dict]) -> list[dict]:
                 "adev_ok": float(np.mean([r["adev_worst"] <= ADEV_LIMIT for r in full]))
                 if full
                 else np.nan,
+                "adev_bound": adev_bound(
+                    tc, length, vis, float(np.median([r["tau_max"] for r in full]))
+                )
+                if full
+                else np.nan,
                 "auto_n": sum("auto_model" in r for r in rs),
                 "auto_gm": share(lambda m: "gauss-markov" in m),
                 "auto_rw": share(lambda m: m == "random-walk"),
@@ -328,14 +361,16 @@ def print_table(rows: list[dict]) -> list[str]:
         " CRB = median |error| at the Cramer-Rao bound of this sensor"
         " (white noise included); ideal = the AR(1) MLE of the noise-free GM (its bound is"
         " 0.674 sqrt(2 Tc/T)); ADEV ok = share of the fully fitted seeds (nA) whose model ADEV"
-        f" is within x{ADEV_LIMIT:g} of the truth at every fitted tau; auto = share of seeds"
+        f" is within x{ADEV_LIMIT:g} of the truth at every fitted tau; bnd = the largest such"
+        " share at the longest fitted tau alone, at the Cramer-Rao bound; auto = share of seeds"
         " whose automatic bias model has a GM / is a random walk / has a flicker floor\n"
     )
     head = (
         f"{'Tc s':>6s} {'T/Tc':>5s} {'n':>4s} {'found':>5s} | {'sig err':>7s} {'|found':>6s}"
         f" {'cover':>5s} {'|fnd':>4s} {'CRB':>5s} {'ideal':>5s} | {'Tc err':>6s} {'|found':>6s}"
         f" {'cover':>5s} {'|fnd':>4s}"
-        f" {'CRB':>5s} {'ideal':>5s} | {'nA':>3s} {'ADEV':>4s} | {'GM':>4s} {'RW':>4s} {'B':>4s}"
+        f" {'CRB':>5s} {'ideal':>5s} | {'nA':>3s} {'ADEV':>4s} {'bnd':>4s} |"
+        f" {'GM':>4s} {'RW':>4s} {'B':>4s}"
     )
     print(head)
     print("-" * len(head))
@@ -369,7 +404,7 @@ def print_table(rows: list[dict]) -> list[str]:
             f" {pe(r['tc_err'])} {pe(r['tc_err_found'])} {pc(r['tc_cover'], 4)}"
             f" {pc(r['tc_cover_found'], 3)}"
             f" {pe(r['crb_tc'], 4)} {pe(r['ideal_tc'], 4)} |"
-            f" {r['n_full']:3d} {pc(r['adev_ok'], 3)} |"
+            f" {r['n_full']:3d} {pc(r['adev_ok'], 3)} {pc(r['adev_bound'], 3)} |"
             f" {pc(r['auto_gm'], 3)} {pc(r['auto_rw'], 3)} {pc(r['auto_flicker'], 3)}" + flag
         )
     return fails

@@ -631,12 +631,12 @@ def _variances(pg: _Periodogram, m: _Model, values: dict, tc) -> dict[str, float
     return {n: float(max(cov[i, i], 0.0)) for i, n in enumerate(names)}
 
 
-def gm_cramer_rao(
+def gm_cramer_rao_cov(
     n_samples: int, tau0: float, noise_density: float, sigma: float, tc: float
-) -> tuple[float, float]:
-    """Relative sd of sigma and of Tc at the Cramer-Rao bound of white noise N plus one GM,
-    from the Whittle information sum_j (d ln E I_j)(d ln E I_j)' of (N^2, sigma^2, ln Tc)
-    over the block means of a log of ``n_samples`` (the exact likelihood's to O(1/n))."""
+) -> np.ndarray:
+    """Covariance of (ln N^2, ln sigma^2, ln Tc) at the Cramer-Rao bound of white noise N plus
+    one GM, from the Whittle information sum_j (d ln E I_j)(d ln E I_j)' over the block means
+    of a log of ``n_samples`` (the exact likelihood's to O(1/n))."""
     spb = max(1, math.ceil(n_samples / MAX_BLOCKS))
     pg = _Periodogram(
         BlockMeans(
@@ -653,5 +653,12 @@ def gm_cramer_rao(
         sigma**2 * (pg.gm(tc * math.exp(h)) - pg.gm(tc * math.exp(-h))) / (2 * h),
     ]
     jac = np.column_stack(cols) / (cols[0] + cols[1])[:, None]
-    cov = np.linalg.inv(jac.T @ jac)
+    return np.linalg.inv(jac.T @ jac)
+
+
+def gm_cramer_rao(
+    n_samples: int, tau0: float, noise_density: float, sigma: float, tc: float
+) -> tuple[float, float]:
+    """Relative sd of sigma and of Tc at the Cramer-Rao bound (:func:`gm_cramer_rao_cov`)."""
+    cov = gm_cramer_rao_cov(n_samples, tau0, noise_density, sigma, tc)
     return 0.5 * math.sqrt(cov[1, 1]), math.sqrt(cov[2, 2])
