@@ -254,6 +254,8 @@ def _overlapping_sums_lanes(x, ms, out, acc):  # the loop of overlapping_sums_la
         common = (n - 2 * ms[k]) // 4
         for g in range(1, g_n):
             common = min(common, (n - 2 * ms[k + g]) // 4)
+        # (a tuple's length is a compile-time type: one intrinsic variant per group size;
+        # a group size without its branch runs each factor alone, the same sums)
         if g_n == 4:
             _overlapping_steps(x, (ms[k], ms[k + 1], ms[k + 2], ms[k + 3]), 0, common, acc)
         elif g_n == 3:
