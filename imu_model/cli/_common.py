@@ -13,6 +13,7 @@ from ..progress import StderrProgress
 from ..units import ACCEL_INPUT_UNITS, GYRO_INPUT_UNITS, TIME_INPUT_UNITS, parse_duration
 
 __all__ = [
+    "add_unit_options",
     "add_log_options",
     "add_memory_options",
     "scratch_for",
@@ -35,6 +36,17 @@ __all__ = [
 ]
 
 
+def add_unit_options(group, *, gyro: str, accel: str, time: str) -> None:
+    """--gyro-unit, --accel-unit and --time-unit on ``group``, each said of what it sets the
+    unit of (log columns, text fields of a live protocol)."""
+    for flag, units, what, default in (
+        ("--gyro-unit", GYRO_INPUT_UNITS, gyro, "rad/s"),
+        ("--accel-unit", ACCEL_INPUT_UNITS, accel, "m/s^2"),
+        ("--time-unit", TIME_INPUT_UNITS, time, "s"),
+    ):
+        group.add_argument(flag, choices=list(units), help=f"unit of {what} (default {default})")
+
+
 def add_log_options(parser: argparse.ArgumentParser, *, streams: bool = True) -> None:
     """The log-reading options (docs/formats.md §2.3), on every command that reads a log; with
     ``streams`` also what to read from a bag or ULog (:func:`add_stream_options`)."""
@@ -53,19 +65,7 @@ def add_log_options(parser: argparse.ArgumentParser, *, streams: bool = True) ->
         help="map canonical names to source columns by name or 0-based index, e.g."
         " gyro_x=gx,accel_z=5",
     )
-    g.add_argument(
-        "--gyro-unit",
-        choices=list(GYRO_INPUT_UNITS),
-        help="unit of the gyro columns (default rad/s)",
-    )
-    g.add_argument(
-        "--accel-unit",
-        choices=list(ACCEL_INPUT_UNITS),
-        help="unit of the accel columns (default m/s^2)",
-    )
-    g.add_argument(
-        "--time-unit", choices=list(TIME_INPUT_UNITS), help="unit of the time column (default s)"
-    )
+    add_unit_options(g, gyro="the gyro columns", accel="the accel columns", time="the time column")
     g.add_argument(
         "--log-format",
         metavar="FILE.yaml",

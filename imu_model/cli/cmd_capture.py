@@ -8,8 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigError, InputError
-from ..units import ACCEL_INPUT_UNITS, GYRO_INPUT_UNITS, TIME_INPUT_UNITS
-from ._common import add_progress_option, check_outputs, parse_duration
+from ._common import add_progress_option, add_unit_options, check_outputs, parse_duration
 
 __all__ = ["register", "run", "add_protocol_options", "protocol_from_args", "parse_duration"]
 
@@ -70,20 +69,8 @@ def add_protocol_options(parser: argparse.ArgumentParser, *, sending: bool) -> N
         " name of one installed with imu_model: witmotion-wt901, vectornav-common-imu,"
         " vectornav-common-rate-accel",
     )
-    g.add_argument(
-        "--gyro-unit",
-        choices=list(GYRO_INPUT_UNITS),
-        help="unit of gyro text fields (default rad/s)",
-    )
-    g.add_argument(
-        "--accel-unit",
-        choices=list(ACCEL_INPUT_UNITS),
-        help="unit of accel text fields (default m/s^2)",
-    )
-    g.add_argument(
-        "--time-unit",
-        choices=list(TIME_INPUT_UNITS),
-        help="unit of the time text field (default s)",
+    add_unit_options(
+        g, gyro="gyro text fields", accel="accel text fields", time="the time text field"
     )
 
 
