@@ -79,6 +79,7 @@ def main() -> int:
     from imu_model._scratch import Scratch
     from imu_model.allan.estimators import allan_curves
     from imu_model.io.logs import read_log
+    from imu_model.log.scan import SCAN_CHUNK
     from imu_model.pipeline import screen_log
     from imu_model.sim.generators import simulate_rate
 
@@ -116,7 +117,8 @@ def main() -> int:
             ooc = _best(lambda: screen_log(big), opts.repeat)
             grew = _hwm() - before
         print(
-            f"  out of core (read from an .npz into scratch, chunks of 2^20 rows): screen_log"
+            f"  out of core (read from an .npz into scratch, chunks of {SCAN_CHUNK} rows):"
+            " screen_log"
             f" {ooc:.3f} s; peak RSS {grew / 1e6:.0f} MB above the RSS before the checks"
         )
     return 0
