@@ -206,6 +206,22 @@ def test_gm_beyond_the_log_is_a_random_walk():
     assert f"Tc >= {tc_lo:.3g} s" in f.gm_null and f.sigma_ci is None and f.tc_ci is None
 
 
+def test_fit_records_the_floors_of_a_gm_modelled_as_a_random_walk():
+    # the same log through fit_curve(..., gauss_markov=1): the floors are typed facts of the
+    # fit (coefficients.yaml diagnostics), not only words of its reason
+    k, tc = 2e-5, 1e5
+    terms = NoiseTerms(noise_density=N_WHITE, gauss_markov=((k * math.sqrt(tc / 2), tc),))
+    log = simulate_log({"gyro_x": terms}, sample_rate_hz=10.0, duration_s=2000.0, rng=7)
+    curves = allan_curves(log, estimators=("overlapping",))
+    bm = curves.blocks["gyro_x"]
+    co = fit_curve(curves.get("gyro_x", "overlapping"), gauss_markov=1, blocks=bm).coefficients
+    spec = sp.spectral_fit(bm, force_gm=True)
+    floor = co.diagnostics["bias_likelihood"]["gm_floor"]
+    assert floor["sigma"] == pytest.approx(spec.gm_lower[0], rel=1e-3)
+    assert floor["tc_s"] == pytest.approx(spec.gm_lower[1], rel=1e-3)
+    assert not co.gauss_markov and co.bias_random_walk is not None
+
+
 @pytest.mark.slow
 def test_gm_interval_coverage_at_20_tc_counts_the_one_sided_bounds():
     # 60 seeds at 20 Tc, where a fifth of the logs do not bound Tc from above (modelled as a

@@ -562,6 +562,11 @@ def _finish(
             "block_s": float(spec.block_s),
             "criterion_minus_best": dict(spec.criteria),
         }
+        if spec.gm_lower is not None:  # a GM bounded from below only, modelled as K
+            diag["bias_likelihood"]["gm_floor"] = {
+                "sigma": _sig(spec.gm_lower[0]),
+                "tc_s": _sig(spec.gm_lower[1]),
+            }
     coeffs = AxisCoefficients(
         axis=axis,
         gauss_markov=tuple(gms),
