@@ -312,12 +312,13 @@ def scan_log(
     std_block: int,
     saturation_min_count: int,
     neighbours: int,
-    chunk: int | None = None,
+    chunk: int | None = SCAN_CHUNK,
     release: Callable[[np.ndarray], None] | None = None,
 ) -> list[AxisStats]:
     """Scan every column of ``samples`` (an (n, axes) array or memory map).
 
-    ``chunk`` rows at a time (None: each column at once); ``release(rows)`` is called on each
+    ``chunk`` rows at a time (default :data:`SCAN_CHUNK`; None: each column at once, which
+    faults in a column's worth of memory per temporary); ``release(rows)`` is called on each
     chunk of rows once read (to give back the pages of a memory map).  Then the second pass
     where needed (the module docstring): the counts near an extreme taken
     ``saturation_min_count`` times or more, and every value's count when a run of

@@ -36,7 +36,7 @@ def _scan(log: ImuLog, *, out_of_core: bool = False) -> dict:
     from .._scratch import release
     from .drift import drift_block, motion_block
     from .quality import SATURATION_MIN_COUNT, SATURATION_NEIGHBOURS, STUCK_MIN_RUN_S
-    from .scan import SCAN_CHUNK, scan_log
+    from .scan import scan_log
 
     stats = scan_log(
         log.samples,
@@ -45,7 +45,6 @@ def _scan(log: ImuLog, *, out_of_core: bool = False) -> dict:
         std_block=motion_block(log.sample_rate_hz),
         saturation_min_count=SATURATION_MIN_COUNT,
         neighbours=SATURATION_NEIGHBOURS,
-        chunk=SCAN_CHUNK,
         release=release if out_of_core else None,
     )
     return dict(zip(log.axes, stats, strict=True))
