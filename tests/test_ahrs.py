@@ -228,6 +228,20 @@ def test_heading_drift_predicted_within_monte_carlo_scatter():
     assert res.heading_drift_per_hour_predicted > res.heading_drift_predicted
 
 
+def test_heading_drift_of_a_short_run_is_the_rotation_about_the_vertical():
+    # On this body, tilted 3.6 deg, the Euler heading's error also holds tan(3.6 deg) x the tilt
+    # error, which the gravity updates remove within seconds: its variance first falls by about
+    # tan^2(3.6 deg) (1 deg)^2 = 1.2e-6 rad^2, more than 36 s of drift add (~1e-6 rad^2).  The
+    # drift compared is the rotation about the vertical, which the accelerometer cannot see; the
+    # prediction lies in the 99.9 % chi-square interval of the simulated RMS as on long runs.
+    runs = 40
+    res = consistency_monte_carlo(NOISE, duration_s=36.0, runs=runs, rng=5)
+    ratio2 = runs * res.heading_drift_simulated**2 / res.heading_drift_predicted**2
+    lo, hi = stats.chi2.ppf([0.0005, 0.9995], runs)
+    assert lo < ratio2 < hi
+    assert math.isfinite(res.heading_drift_per_hour_predicted)
+
+
 def test_magnetometer_heading_update_bounds_the_heading_and_stays_consistent():
     res = consistency_monte_carlo(NOISE, duration_s=600.0, runs=24, use_heading=True, rng=3)
     assert res.consistent

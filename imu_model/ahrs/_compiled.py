@@ -246,7 +246,8 @@ def _mc_run(
     """One run of AttitudeFilter.step over all steps, using the structure of Phi:
     [[I, M], [0, D]] with M = -C a_tb and D = diag(d_bb) (independent bias states).
 
-    Writes NEES (full, attitude, bias), heading error and variance, tilt
+    Writes NEES (full, attitude, bias), heading error and variance (column 0:
+    the Euler heading; column 1: the rotation about the vertical), tilt
     error^2 and variance at ``eval_idx`` steps; ``P`` holds P0 on entry and
     the final covariance on exit.  Returns nothing; q0 is updated in place.
     The arguments after ``P`` are the work arrays of :func:`_work_arrays`."""
@@ -262,8 +263,11 @@ def _mc_run(
             P[i, j] = P0[i, j]
     _nb_dcm(q_true[0], Ct)
     _nb_dcm(q, C)
-    head_err[0] = _nb_wrap(math.atan2(Ct[1, 0], Ct[0, 0]) - math.atan2(C[1, 0], C[0, 0]))
-    head_var[0] = _nb_heading_var(Ct, P)
+    head_err[0, 0] = _nb_wrap(math.atan2(Ct[1, 0], Ct[0, 0]) - math.atan2(C[1, 0], C[0, 0]))
+    head_var[0, 0] = _nb_heading_var(Ct, P)
+    _nb_rotvec(q_true[0], q, rv, wk, qm)
+    head_err[0, 1] = rv[2]
+    head_var[0, 1] = P[2, 2]
     e_i = 0
     for k in range(1, steps + 1):
         # ---- predict: nominal attitude and biases, then P = Phi P Phi^T + Q
@@ -347,10 +351,12 @@ def _mc_run(
             nees[e_i, 2] = _nb_nees(e, P, lo3, n, A, x) if nb > 0 else 0.0
             _nb_dcm(q_true[k], Ct)
             _nb_dcm(q, C)
-            head_err[e_i + 1] = _nb_wrap(
+            head_err[e_i + 1, 0] = _nb_wrap(
                 math.atan2(Ct[1, 0], Ct[0, 0]) - math.atan2(C[1, 0], C[0, 0])
             )
-            head_var[e_i + 1] = _nb_heading_var(Ct, P)
+            head_var[e_i + 1, 0] = _nb_heading_var(Ct, P)
+            head_err[e_i + 1, 1] = e[2]
+            head_var[e_i + 1, 1] = P[2, 2]
             tilt[e_i, 0] = e[0] * e[0] + e[1] * e[1]
             tilt[e_i, 1] = P[0, 0] + P[1, 1]
             e_i += 1

@@ -71,9 +71,11 @@ class AhrsConsistency:
         RMS tilt (roll/pitch) error over the second half of the run:
         ``sqrt(P_xx + P_yy)`` and the simulated ``|dtheta_xy|``.
     heading_drift_predicted : float
-        Growth of the heading std over the run, ``sqrt(P_psi(T) - P_psi(0))``.
+        Growth of the std of the attitude error about the vertical over the run,
+        ``sqrt(P_zz(T) - P_zz(0))`` (navigation-frame error; on a tilted body the
+        Euler heading's error also follows the tilt error, which is not drift).
     heading_drift_simulated : float
-        RMS over the runs of ``psi_err(T) - psi_err(0)``.
+        RMS over the runs of ``dtheta_z(T) - dtheta_z(0)``.
     heading_drift_interval : (float, float)
         95 % interval of the true drift std given the simulated RMS
         (chi-square with ``runs`` degrees of freedom): the Monte Carlo scatter.
@@ -368,10 +370,14 @@ def consistency_monte_carlo(
     anees = nees[:, :, 0].mean(axis=0)
     bounds = _chi2_bounds(runs, n)
     mean_anees = float(np.mean(anees))
-    # heading: the covariance's variance growth against the simulated error growth since t = 0
-    drift = head_err[:, 1:] - head_err[:, :1]
+    # heading drift: the growth of the covariance's variance of the rotation about the vertical
+    # against the simulated change of that rotation since t = 0.  Not the Euler heading: on a
+    # tilted body its error also holds (tan tilt) x the tilt error, which the gravity updates
+    # remove within seconds, so its variance first falls while the error changes: the two would
+    # disagree on short runs.  The vertical rotation is what the accelerometer cannot see.
+    drift = head_err[:, 1:, 1] - head_err[:, :1, 1]
     head_rms = np.sqrt(np.mean(drift**2, axis=0))
-    head_sig = np.sqrt(np.maximum(np.mean(head_var[:, 1:] - head_var[:, :1], axis=0), 0.0))
+    head_sig = np.sqrt(np.maximum(np.mean(head_var[:, 1:, 1] - head_var[:, :1, 1], axis=0), 0.0))
     drift_sim = float(head_rms[-1])
     interval = _rms_interval(drift_sim, runs)
     second_half = times > times[-1] / 2
@@ -406,8 +412,8 @@ def consistency_monte_carlo(
         heading_sigma_predicted=head_sig,
         heading_rms_simulated=head_rms,
         info={
-            "heading_sigma_total_predicted_rad": float(np.sqrt(np.mean(head_var[:, -1]))),
-            "heading_rms_total_simulated_rad": float(np.sqrt(np.mean(head_err[:, -1] ** 2))),
+            "heading_sigma_total_predicted_rad": float(np.sqrt(np.mean(head_var[:, -1, 0]))),
+            "heading_rms_total_simulated_rad": float(np.sqrt(np.mean(head_err[:, -1, 0] ** 2))),
         },
     )
 
@@ -415,8 +421,9 @@ def consistency_monte_carlo(
 def _run_kernel(sm, noise, dt, dangle, acc, head, use_heading, q0, P0, q_true, bias_true, eval_idx):
     """Run the compiled filter loop for every run, two runs at a time (it releases the GIL).
 
-    Returns per run: NEES (n_eval, 3), heading error and variance (n_eval + 1),
-    tilt (n_eval, 2), final quaternion, biases and covariance.
+    Returns per run: NEES (n_eval, 3), heading error and variance (n_eval + 1, 2: the Euler
+    heading, the rotation about the vertical), tilt (n_eval, 2), final quaternion, biases and
+    covariance.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -433,8 +440,8 @@ def _run_kernel(sm, noise, dt, dangle, acc, head, use_heading, q0, P0, q_true, b
             "the filter's bias states must be independent (diagonal Phi and Qd blocks)"
         )
     nees = np.zeros((runs, n_eval, 3))
-    head_err = np.zeros((runs, n_eval + 1))
-    head_var = np.zeros((runs, n_eval + 1))
+    head_err = np.zeros((runs, n_eval + 1, 2))
+    head_var = np.zeros((runs, n_eval + 1, 2))
     tilt = np.zeros((runs, n_eval, 2))
     q_out = np.array(q0, dtype=np.float64, order="C")
     P_out = np.zeros((runs, n, n))
