@@ -29,7 +29,6 @@ _EXPORTS = {
     "identify_noise": ".noise_id",
     "noise_alphas": ".noise_id",
     "b1_theory": ".noise_id",
-    "prepare_kernels": "._warm",
 }
 
 __all__ = list(_EXPORTS)

@@ -270,7 +270,7 @@ def _segment_edf(alpha, ms, seg_lengths, estimator) -> np.ndarray:
     counted (a log cut into 34,000 segments of 5 to 7 samples takes 3 evaluations,
     not 34,000: issue 17's sawtooth time column).
     """
-    from .edf import greenhall_edf  # (scipy.special: loaded beside the sums, see _warm)
+    from .edf import greenhall_edf
 
     edf = np.zeros(ms.shape[0])
     for length, count in sorted(Counter(int(x) for x in seg_lengths).items()):

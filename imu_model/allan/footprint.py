@@ -2,8 +2,8 @@
 
 Apart from :mod:`imu_model.allan.estimators` because a command makes that choice
 before it reads the log, and importing the engine loads its compiled kernels
-(numba): a light module here lets the reading start while the kernels load on
-their own thread (:mod:`imu_model.allan._warm`).
+(numba, scipy: half a second): a light module here lets a command open, check and
+refuse a log before any of that is loaded.
 
 .. autosummary::
    in_memory_peak

@@ -212,12 +212,7 @@ def print_table(curves: AllanCurves, *, full: bool, file=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..allan import prepare_kernels
-
     ci = parse_ci(args.ci)
-    # the kernels load (on a first run: compile) on a core of their own while the options
-    # are checked and the log is read
-    prepare_kernels(args.method)
     check_analysis_options(args.taus, args.method)
     out = output_path(args.output, what="output") if args.output else None
     csv = output_path(args.csv, what="CSV output") if args.csv else None
