@@ -4,7 +4,8 @@ Every number is the wall time of a child process from start to exit (interpreter
 start, imports, reading, work, writing), the best of ``--repeat`` runs (default
 3; the machine is shared and the minimum is the least disturbed run), with the
 child's CPU time (user + system) beside it.  Both sides of each comparison run
-in the same invocation, one after the other.
+in the same invocation, one after the other ([b]: the two sides alternate, run by
+run).
 
 [a] start-up: ``imu-model --help``, ``imu-model <command> --help`` for every
     command the help lists, and bad options (refused with exit 2).  Target:
@@ -322,9 +323,6 @@ def part_b(ours: Side, base: Side | None, tmp: Path, repeat: int, n: int) -> Non
     warm = run(cli(*args, "-q"), ours.env(), tmp, 1)  # kernels into the cache, outside the timing
     if warm.rc != 0:
         fail("analyze", warm)
-    t = run(cli(*args), ours.env(), tmp, repeat)
-    if t.rc != 0:
-        fail("analyze", t)
     doc = json.loads((tmp / "a.json").read_text())
     curves = doc["axes"]["gyro_x"]
     (tmp / "taus.json").write_text(
@@ -332,14 +330,24 @@ def part_b(ours: Side, base: Side | None, tmp: Path, repeat: int, n: int) -> Non
     )
     peer = tmp / "peer.py"
     peer.write_text(PEER_SCRIPT)
-    p = run(
-        [PY, str(peer), str(big), str(tmp / "taus.json"), str(tmp / "peer.npz")],
-        dict(os.environ),
-        tmp,
-        repeat,
-    )
-    if p.rc != 0:
-        fail("the allantools script", p)
+    peer_cmd = [PY, str(peer), str(big), str(tmp / "taus.json"), str(tmp / "peer.npz")]
+    # the two sides alternate, so that both meet the same phases of a shared machine (its
+    # speed drifts by 20-30 % over tens of seconds: three runs of 1.5 s in a row can all fall
+    # into one slow phase, while each run of the 16 s script spans several)
+    t, p = Timing(), Timing()
+    for _ in range(repeat):
+        for side, cmd, env, what in (
+            (t, cli(*args), ours.env(), "analyze"),
+            (p, peer_cmd, dict(os.environ), "the allantools script"),
+        ):
+            one = run(cmd, env, tmp, 1)
+            if one.rc != 0:
+                fail(what, one)
+            side.walls += one.walls
+            side.cpus += one.cpus
+            side.rc, side.stdout, side.stderr = one.rc, one.stdout, one.stderr
+    doc = json.loads((tmp / "a.json").read_text())
+    curves = doc["axes"]["gyro_x"]
     ref = np.load(tmp / "peer.npz")
     diffs = []
     for e in ("overlapping", "modified"):
