@@ -184,20 +184,23 @@ def _hard_numbers(rng) -> list[str]:
     return out
 
 
-def test_long_significand_quotients_are_correctly_rounded(rng):
-    # quotient() (double-double certificate) and exact_quotient() (128-bit
-    # integers) against Python's correctly rounded float(), over the whole
-    # range they serve: 2**53 < m < 10**19, 0 <= k <= 27.
+def test_long_significand_quotients_are_correctly_rounded_or_left_to_strtod(rng):
+    # quotient() (double-double certificate) against Python's correctly rounded float(), over
+    # the whole range it serves: 2**53 < m < 10**19, 0 <= k <= 22.  Near a midpoint it returns
+    # -1 (the parser then calls strtod): every exact tie, and a few in 10**4 random values
+    # (113 of 200,000 for seed 1: 8 of 4,000 would be 4 sd above that rate).
     from imu_model.io import _csv_kernel as kernel
 
     ms = rng.integers(2**53 + 1, 10**19, 4000, dtype=np.uint64).tolist()
-    ms += [2 * v + 1 for v in rng.integers(2**52, 2**53, 500).tolist()]  # ties at k = 0
-    ks = rng.integers(0, 28, len(ms)).tolist()
+    ks = rng.integers(0, 23, len(ms)).tolist()
+    left = 0
     for m, k in zip(ms, ks, strict=True):
-        digits = str(m)
-        want = float(f"{digits}e-{k}")
-        assert kernel.quotient(np.uint64(m), k) == want, (m, k)
-        assert kernel.exact_quotient(np.uint64(m), k) == want, (m, k)
+        got = kernel.quotient(np.uint64(m), k)
+        left += got == -1.0
+        assert got == -1.0 or got == float(f"{m}e-{k}"), (m, k)
+    assert left <= 8
+    ties = [2 * v + 1 for v in rng.integers(2**52, 2**53, 50).tolist()]  # x.5 at k = 1
+    assert all(kernel.quotient(np.uint64(5 * t), 1) == -1.0 for t in ties)
 
 
 @pytest.mark.parametrize("strtod", [True, False], ids=["strtod", "python-float"])

@@ -18,12 +18,12 @@ Values are exactly what a correctly rounded ``strtod`` returns:
   ``m * 10**e`` or ``m / 10**-e`` *is* the correctly rounded result.
   Typical IMU logs (up to 15 significant digits) take this path.
 * Long significands (``2**53 < m < 10**19``, i.e. the 16-19 digits of
-  ``repr`` output) with ``-27 <= e <= 0``: a first guess ``fl(m) / 10**-e``
-  is certified or moved to the nearest double (ties to even) by comparing
-  ``m / 10**-e`` with the midpoints between neighbouring doubles, in
-  double-double arithmetic where that is conclusive and in exact 128-bit
-  integer arithmetic near a midpoint (:func:`quotient`, :func:`exact_quotient`).
-* Everything else (more than 19 digits, large exponents) calls the C
+  ``repr`` output) with ``-22 <= e <= 0``: a first guess ``fl(m) / 10**-e``
+  is certified or moved to the nearest double by comparing ``m / 10**-e``
+  with the midpoints between neighbouring doubles in double-double
+  arithmetic (:func:`quotient`), which settles all but a few values in
+  10**4 random ones (those close to a midpoint; ``repr`` output never is).
+* Everything else (those few, more than 19 digits, larger exponents) calls the C
   library's ``strtod`` on the same bytes; glibc, macOS and the UCRT all
   round correctly.  The field has already been checked against the grammar
   below, so ``strtod`` never sees hex floats, ``nan`` or ``inf``.  If
@@ -73,7 +73,6 @@ __all__ = [
     "R_SIZE",
     "parse_lines",
     "quotient",
-    "exact_quotient",
     "field_end",
     "last_newline",
 ]
@@ -113,19 +112,11 @@ _DOT = 46
 _ZERO = 48
 _NINE = 57
 
-_POW10 = np.array([10.0**k for k in range(28)])  # exact in binary64 up to 10**22
-_POW5 = np.array([5**k for k in range(28)], dtype=np.uint64)  # 5**27 < 2**63
-_TWO52 = np.uint64(2**52)
+_POW10 = np.array([10.0**k for k in range(23)])  # exact in binary64 (up to 10**22)
 _TWO53 = np.uint64(2**53)
 _U0 = np.uint64(0)
 _U1 = np.uint64(1)
-_U2 = np.uint64(2)
-_U4 = np.uint64(4)
 _U10 = np.uint64(10)
-_U32 = np.uint64(32)
-_M32 = np.uint64(0xFFFFFFFF)
-_MANT = np.uint64(2**52 - 1)
-_U52 = np.uint64(52)
 
 
 def _register_strtod() -> None:
@@ -187,95 +178,6 @@ def _bits_f64(typingctx, x):
     return types.float64(types.uint64), codegen
 
 
-@njit(cache=True, nogil=True)
-def _mul128(a, b):
-    """Full product of two uint64 as (high, low) uint64 words."""
-    a0, a1 = a & _M32, a >> _U32
-    b0, b1 = b & _M32, b >> _U32
-    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
-    mid = (p00 >> _U32) + (p01 & _M32) + (p10 & _M32)  # < 3 * 2**32: no overflow
-    lo = (p00 & _M32) | (mid << _U32)
-    hi = p11 + (p01 >> _U32) + (p10 >> _U32) + (mid >> _U32)
-    return hi, lo
-
-
-@njit(cache=True, nogil=True)
-def _bit_length(x):
-    n = 0
-    for sh in (32, 16, 8, 4, 2, 1):
-        if (x >> np.uint64(sh)) != _U0:
-            x = x >> np.uint64(sh)
-            n += sh
-    return n + (1 if x != _U0 else 0)
-
-
-@njit(cache=True, nogil=True)
-def _cmp_scaled(m, p_hi, p_lo, s):
-    """Sign of ``m - P * 2**s`` for uint64 ``m >= 1``, ``P = p_hi * 2**64 + p_lo >= 1``."""
-    bl_p = _bit_length(p_lo) if p_hi == _U0 else 64 + _bit_length(p_hi)
-    bl_m = _bit_length(m)
-    # Different bit lengths decide at once (both sides are positive integers).
-    if bl_p + s > bl_m:
-        return -1
-    if bl_p + s < bl_m:
-        return 1
-    if s >= 0:  # then P << s has bl_m <= 64 bits: P fits in p_lo
-        v = p_lo << np.uint64(s)
-        return 1 if m > v else (-1 if m < v else 0)
-    t = -s  # compare m << t (bl_m + t = bl_p <= 128 bits) with P
-    if t >= 64:
-        m_hi, m_lo = m << np.uint64(t - 64), _U0
-    else:
-        m_hi, m_lo = m >> np.uint64(64 - t), m << np.uint64(t)
-    if m_hi != p_hi:
-        return 1 if m_hi > p_hi else -1
-    return 1 if m_lo > p_lo else (-1 if m_lo < p_lo else 0)
-
-
-@njit(cache=True, nogil=True)
-def exact_quotient(m, k):
-    """Correctly rounded double nearest ``m / 10**k`` (ties to even), or -1.0.
-
-    For a significand ``2**53 < m < 10**19`` (16 to 19 digits, e.g. ``repr``
-    output) and ``0 <= k <= 27`` (``5**k < 2**63``).  A first guess
-    ``c = fl(m) / fl(10**k)`` is at most 2 ulp away; it is moved to the correctly
-    rounded value by comparing ``x = m / 10**k`` exactly with the midpoints between
-    neighbouring doubles.
-    With ``10**k = 5**k 2**k`` and a midpoint ``H 2**F`` (H odd),
-    ``x < H 2**F  <=>  m < H 5**k 2**(F + k)``, a comparison of integers
-    below 2**128.  Returns -1.0 when it does not settle (never observed; the
-    caller then asks strtod).
-    """
-    c = np.float64(m) / _POW10[k]
-    p5 = _POW5[k]
-    for _ in range(4):
-        b = _f64_bits(c)  # c is positive and normal: c = M 2**E
-        big = (b & _MANT) | _TWO52
-        E = np.int64(b >> _U52) - 1075
-        up = _bits_f64(b + _U1)
-        down = _bits_f64(b - _U1)
-        hi, lo = _mul128(_U2 * big + _U1, p5)  # upper midpoint (2M+1) 2**(E-1)
-        r = _cmp_scaled(m, hi, lo, E - 1 + k)
-        if r > 0:
-            c = up
-            continue
-        if r == 0:
-            return c if (big & _U1) == _U0 else up
-        if big == _TWO52:  # the double below is closer: its spacing is half
-            hi, lo = _mul128(_U4 * big - _U1, p5)
-            r = _cmp_scaled(m, hi, lo, E - 2 + k)
-        else:
-            hi, lo = _mul128(_U2 * big - _U1, p5)
-            r = _cmp_scaled(m, hi, lo, E - 1 + k)
-        if r < 0:
-            c = down
-            continue
-        if r == 0:
-            return c if (big & _U1) == _U0 else down
-        return c
-    return -1.0
-
-
 _SPLIT = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant
 _MARGIN = 1.0 - 2.0**-30  # keeps the floating-point certificate far from its rounding errors
 
@@ -296,19 +198,18 @@ def _two_product(a, b):
 
 @njit(cache=True, nogil=True)
 def quotient(m, k):
-    """Correctly rounded ``m / 10**k`` for ``2**53 < m < 10**19``, ``0 <= k <= 27``, or -1.0.
+    """Correctly rounded ``m / 10**k`` for ``2**53 < m < 10**19``, ``0 <= k <= 22``, or -1.0.
 
-    Fast certificate first: with ``m = mh + ml`` (``mh = fl(m)``, ``ml`` exact)
-    and ``c p = ph + pl`` exactly (:func:`_two_product`), the residual
-    ``r = m - c p`` is known to about 2**-52 of its size, far better than
-    needed to see that ``x = m / p`` lies strictly between the midpoints
-    around ``c`` (then ``c`` is the nearest double) or beyond one of them
-    (then step to the neighbour).  Only within 2**-30 (relative) of a midpoint
-    does :func:`exact_quotient` decide with integer arithmetic.  (``10**k``
-    is an exact double only up to k = 22; beyond, only the exact method applies.)
+    With ``m = mh + ml`` (``mh = fl(m)``, ``ml`` exact) and ``c p = ph + pl``
+    exactly (:func:`_two_product`; ``p = 10**k`` is an exact double), the
+    residual ``r = m - c p`` is known to about 2**-52 of its size, far better
+    than needed to see that ``x = m / p`` lies strictly between the midpoints
+    around ``c`` (then ``c`` is the nearest double) or beyond one of them (then
+    step to the neighbour).  Near a midpoint it does not decide and returns
+    -1.0, and the caller asks the correctly rounding ``strtod``: about 6 in
+    10**4 random 16-19 digit significands, none of 37,874 ``repr`` outputs
+    (the shortest decimal of a double lies far from the midpoints).
     """
-    if k > 22:
-        return exact_quotient(m, k)
     p = _POW10[k]
     mh = np.float64(m)
     ml = np.float64(np.int64(m - np.uint64(mh)))  # |ml| <= 2**10: exact
@@ -328,8 +229,8 @@ def quotient(m, k):
         elif r < -half_down / _MARGIN:
             c = down
         else:
-            break  # near a midpoint: decide exactly
-    return exact_quotient(m, k)
+            break  # near a midpoint
+    return -1.0
 
 
 @njit(cache=True, nogil=True)
@@ -512,8 +413,8 @@ def parse_lines(buf, stop, delim, n_fields, target, out, skips, deferred, use_st
                         v = -v
                 else:
                     ok = False
-                    if exact and m > _TWO53 and -27 <= dexp <= 0:
-                        # 16-19 digit significands (repr output): exact integer check.
+                    if exact and m > _TWO53 and -22 <= dexp <= 0:
+                        # 16-19 digit significands (repr output): a certified quotient.
                         v = quotient(m, -dexp)
                         ok = v >= 0.0
                         if ok and neg:
