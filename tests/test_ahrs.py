@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from imu_model.ahrs.consistency import _run_kernel, consistency_monte_carlo
+from imu_model.ahrs.consistency import MIN_EVALUATIONS, _run_kernel, consistency_monte_carlo
 from imu_model.ahrs.filter import (
     DEFAULT_ATTITUDE_SIGMA,
     AhrsNoise,
@@ -240,6 +240,16 @@ def test_heading_drift_of_a_short_run_is_the_rotation_about_the_vertical():
     lo, hi = stats.chi2.ppf([0.0005, 0.9995], runs)
     assert lo < ratio2 < hi
     assert math.isfinite(res.heading_drift_per_hour_predicted)
+
+
+def test_a_run_shorter_than_the_evaluation_spacing_is_evaluated_more_often():
+    # 3 s of 0.1 s filter steps against the default 10 s spacing: 30 steps, evaluated every
+    # 30 // MIN_EVALUATIONS = 3 steps (it had no evaluation time at all: an IndexError)
+    res = consistency_monte_carlo(NOISE, duration_s=3.0, runs=4, rng=2)
+    assert res.times.size == 30 // (30 // MIN_EVALUATIONS)
+    assert res.times[-1] == pytest.approx(3.0)
+    assert np.isfinite(res.mean_anees) and math.isfinite(res.heading_drift_per_hour_predicted)
+    assert "4 runs x 3 s," in res.summary_lines()[0]
 
 
 def test_magnetometer_heading_update_bounds_the_heading_and_stays_consistent():

@@ -34,7 +34,10 @@ from .filter import (
 )
 from .rotations import heading_of, quat_from_rotvec, quat_multiply, quat_to_dcm
 
-__all__ = ["AhrsConsistency", "consistency_monte_carlo"]
+__all__ = ["AhrsConsistency", "consistency_monte_carlo", "MIN_EVALUATIONS"]
+
+#: Fewest evaluation times of a run (the NEES averages; the drift's law over the last quarter).
+MIN_EVALUATIONS = 8
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -201,9 +204,10 @@ class AhrsConsistency:
         hlo, hhi = self.heading_drift_interval
         mag = "with magnetometer" if self.with_heading else "no magnetometer"
         hours = self.duration_s / 3600
+        span = f"{hours:.2f} h" if hours >= 0.1 else f"{self.duration_s:.3g} s"
         agrees = "agrees" if self.heading_agrees else "DISAGREES"
         out = [
-            f"AHRS Monte Carlo: {self.runs} runs x {hours:.2f} h, {self.profile.kind} profile,"
+            f"AHRS Monte Carlo: {self.runs} runs x {span}, {self.profile.kind} profile,"
             f" {mag}, sensor noise x{self.sensor_scale:g} of the model",
             f"  average NEES {self.mean_anees:.2f} (95 % bounds {lo:.2f}-{hi:.2f},"
             f" {self.n_states} states): {'consistent' if self.consistent else 'NOT consistent'};"
@@ -215,13 +219,13 @@ class AhrsConsistency:
         if self.with_heading:
             pred, sim, (elo, ehi) = self.heading_error
             out.append(
-                f"  heading error (magnetometer updates) at {hours:.2f} h: predicted"
+                f"  heading error (magnetometer updates) at {span}: predicted"
                 f" {pred / DEG:.3f} deg, simulated {sim / DEG:.3f} deg (95 % MC interval"
                 f" {elo / DEG:.3f}-{ehi / DEG:.3f}): {agrees}"
             )
         else:
             out.append(
-                f"  heading drift over {hours:.2f} h: predicted"
+                f"  heading drift over {span}: predicted"
                 f" {self.heading_drift_predicted / DEG:.3f} deg, simulated"
                 f" {self.heading_drift_simulated / DEG:.3f} deg (95 % MC interval"
                 f" {hlo / DEG:.3f}-{hhi / DEG:.3f}): {agrees};"
@@ -277,7 +281,8 @@ def consistency_monte_carlo(
     use_heading : bool
         Run the magnetometer heading update (needs ``noise.heading_noise``).
     nees_every_s : float
-        Spacing of the NEES evaluations.
+        Spacing of the NEES evaluations (shorter on a run of fewer than
+        :data:`MIN_EVALUATIONS` of them).
     initial_attitude_sigma : (3,) float
         Initial attitude error std (rad); each run draws its error from it.
     rng : numpy.random.Generator, int or None
@@ -313,7 +318,9 @@ def consistency_monte_carlo(
             f"duration_s = {duration_s!r} is shorter than two filter steps of {step_s:g} s"
         )
     n_samples = n_steps * every
-    eval_every = max(1, int(round(float(nees_every_s) / step_s)))
+    # a run shorter than MIN_EVALUATIONS spacings is evaluated more often: the averages and the
+    # drift's growth law (the last quarter's, for the per-hour figure) need several times
+    eval_every = max(1, min(int(round(float(nees_every_s) / step_s)), n_steps // MIN_EVALUATIONS))
     sm = step_model(noise, dt, every)
     n = 3 + sm.n_bias
     sensor = noise.scaled(sensor_scale)
