@@ -201,17 +201,22 @@ def test_nees_inside_bounds_when_sensor_matches_and_outside_when_understated(pro
     assert bad.tilt_rms_simulated > 1.5 * bad.tilt_rms_predicted
 
 
-def test_heading_drift_predicted_within_monte_carlo_scatter():
+def _drift_within_monte_carlo_scatter(duration_s: float, runs: int = 40):
     # Without magnetometer the heading drifts; the covariance predicts the drift std.  The RMS
     # of R independent Gaussian drifts gives R rms^2 / sigma^2 ~ chi2(R): the prediction must lie
     # in the 99.9 % interval (0.1 % false failure for any seed).
-    runs = 40
-    res = consistency_monte_carlo(NOISE, duration_s=900.0, runs=runs, rng=5)
+    res = consistency_monte_carlo(NOISE, duration_s=duration_s, runs=runs, rng=5)
     ratio2 = runs * res.heading_drift_simulated**2 / res.heading_drift_predicted**2
     lo, hi = stats.chi2.ppf([0.0005, 0.9995], runs)
     assert lo < ratio2 < hi
+    return res
+
+
+def test_heading_drift_predicted_within_monte_carlo_scatter():
+    res = _drift_within_monte_carlo_scatter(900.0)
     # Heading is unobservable when static, so the prediction is the open-loop angle error of the
-    # (nearly vertical, tilt 3.6 deg) z gyro over T = 900 s: N^2 T + K^2 T^3/3 (theory.md §6.5)
+    # (nearly vertical, tilt 3.6 deg) z gyro over T = 900 s: N^2 T + K^2 T^3/3 (docs/theory.md
+    # §6.5)
     # + a stationary GM: 2 sigma^2 Tc (T - Tc (1 - e^(-T/Tc))) + (sigma Tc (1 - e^(-T/Tc)))^2.
     # cos^2(3.6 deg) = 0.996 and the continuous-vs-sampled GM differences are below 1 %.
     gz = NOISE.gyro[2]
@@ -234,11 +239,7 @@ def test_heading_drift_of_a_short_run_is_the_rotation_about_the_vertical():
     # tan^2(3.6 deg) (1 deg)^2 = 1.2e-6 rad^2, more than 36 s of drift add (~1e-6 rad^2).  The
     # drift compared is the rotation about the vertical, which the accelerometer cannot see; the
     # prediction lies in the 99.9 % chi-square interval of the simulated RMS as on long runs.
-    runs = 40
-    res = consistency_monte_carlo(NOISE, duration_s=36.0, runs=runs, rng=5)
-    ratio2 = runs * res.heading_drift_simulated**2 / res.heading_drift_predicted**2
-    lo, hi = stats.chi2.ppf([0.0005, 0.9995], runs)
-    assert lo < ratio2 < hi
+    res = _drift_within_monte_carlo_scatter(36.0)
     assert math.isfinite(res.heading_drift_per_hour_predicted)
 
 
