@@ -322,3 +322,30 @@ def test_gm_at_the_shortest_correlation_time_sought_is_not_a_bias():
     slow = sp.spectral_fit(_blocks(_gm_truth(0.2), 100.0, 60.0, 8))
     assert slow.model == "gauss-markov"
     assert slow.values["gm_tc"] == pytest.approx(0.2, rel=0.3)
+
+
+def test_a_design_without_columns_never_reaches_scipy_nnls():
+    # scipy 1.17's nnls frees its work memory twice on a design without columns and aborts the
+    # process: both engines answer that case themselves (the likelihood-ratio test of a
+    # one-term curve fit; the profile of a one-term block-means model).  A child process, so
+    # that an abort fails this test instead of ending the run.
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np
+from imu_model import NoiseTerms, simulate_log
+from imu_model.allan.blocks import block_means
+from imu_model.identify import gls, spectral
+y = np.array([4.0, 1.0, 2.0])
+th, chi2 = gls._whitened_nnls(np.zeros((3, 0)), y, np.diag([2.0, 1.0, 1.0]))
+assert th.shape == (0,) and chi2 == (4.0 / 2.0) ** 2 + 1.0 + 2.0**2, chi2  # |L^-1 y|^2
+log = simulate_log({"gyro_x": NoiseTerms(noise_density=1e-3)}, sample_rate_hz=100.0,
+                   n_samples=60_000, rng=1)
+pg = spectral._Periodogram(block_means(log.samples[:, 0], [(0, 60_000)], tau0=0.01, axis="x"))
+nll, u = spectral._Model(pg, ()).fit_linear(None, fixed=(0, 0.25))
+assert np.isfinite(nll) and u.tolist() == [0.25], u
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

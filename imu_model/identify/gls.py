@@ -217,8 +217,12 @@ _NNLS_ITER_PER_COLUMN = 50
 
 
 def _whitened_nnls(x: np.ndarray, y: np.ndarray, chol: np.ndarray) -> tuple[np.ndarray, float]:
-    xw = tri_solve(chol, x)
     yw = tri_solve(chol, y)
+    if x.shape[1] == 0:
+        # no term left (a one-term model without it): all of y is the residual.  scipy's nnls
+        # must not see a design without columns: 1.17 frees its work memory twice and aborts
+        return np.zeros(0), float(yw @ yw)
+    xw = tri_solve(chol, x)
     scale = np.linalg.norm(xw, axis=0)
     scale[scale == 0] = 1.0
     th, rnorm = scipy.optimize.nnls(

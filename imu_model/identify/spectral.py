@@ -311,7 +311,9 @@ class _Model:
             c = np.full(xf.shape[1], 1.0 / k)
             f = off + xf @ c
         val = _nll(f, i)
-        for _ in range(_SCORING_ITER):
+        # (nothing free: -ln L of the fixed coefficient alone; scipy's nnls must not see a
+        # design without columns, see identify.gls._whitened_nnls)
+        for _ in range(_SCORING_ITER if xf.shape[1] else 0):
             w = 1.0 / f
             new, _ = scipy.optimize.nnls(xf * w[:, None], (i - off) * w, maxiter=50 * k)
             step = 1.0
