@@ -84,10 +84,12 @@ def chi2_quantiles(edf: ArrayLike, level: float = CI95) -> tuple[np.ndarray, np.
 def variance_interval(value: ArrayLike, edf: ArrayLike, level: float = CI95):
     """Interval of a variance-like estimate with ``edf`` degrees of freedom.
 
-    ``[edf value / chi2_hi, edf value / chi2_lo]`` (NIST SP 1065 eq. 45).
+    ``[edf value / chi2_hi, edf value / chi2_lo]`` (NIST SP 1065 eq. 45); unbounded
+    (``inf``) where a quantile underflows to 0, at an EDF near 0.
     """
     q_lo, q_hi = chi2_quantiles(edf, level)
-    return edf * value / q_hi, edf * value / q_lo
+    with np.errstate(divide="ignore"):
+        return edf * value / q_hi, edf * value / q_lo
 
 
 def deviation_interval(dev: ArrayLike, edf: ArrayLike, level: float = CI95):

@@ -193,3 +193,40 @@ def test_bad_inputs_exit_2(cli, tmp_path, sim_log):
     assert code == 2 and "does not exist" in err
     code, out, _ = cli("fit", "--help")
     assert code == 0 and "--min-tau" in out and "--estimator" in out
+
+
+def test_a_fit_on_a_few_long_taus_ends_normally(tmp_path):
+    # 900 s of N + B + K fitted at tau >= 100 s only (4 taus) with a GM asked for.  The
+    # likelihood-ratio test of a one-term model refits it with no term at all, and scipy 1.17's
+    # nnls aborts the whole process on a design without columns (double free); the block means'
+    # K of 5e-19, whose interval is unbounded, was held as a term and then refused ("estimate
+    # must be finite", exit 2).  A child process, so that an abort is a failure, not the end.
+    import subprocess
+    import sys
+
+    from imu_model.io.documents import write_analysis as write
+
+    g = NoiseTerms(noise_density=1e-3, bias_instability=1e-4, bias_random_walk=1e-5)
+    log = simulate_log(
+        dict.fromkeys(("gyro_x", "gyro_y", "gyro_z", "accel_x"), g),
+        sample_rate_hz=100.0,
+        n_samples=90_000,
+        rng=np.random.default_rng(1),
+    )
+    write(allan_curves(log, estimators=("overlapping",)), tmp_path / "a.json")
+    out = tmp_path / "c.yaml"
+    args = ["fit", "a.json", "-o", out.name, "--min-tau", "100", "--gauss-markov", "1", "-q"]
+    r = subprocess.run(
+        [sys.executable, "-m", "imu_model", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stderr  # no numpy division warning either
+    for axis in read_yaml(out)["axes"].values():
+        for term, est in axis.items():
+            if isinstance(est, dict) and "ci95" in est:
+                assert all(math.isfinite(v) for v in est["ci95"]), term

@@ -385,7 +385,12 @@ def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> S
     lost = [
         t
         for t in ("bias_instability", "bias_random_walk")
-        if t in spec.terms and t in keep and t not in sel.active and spec.values.get(t, 0) > 0
+        if t in spec.terms
+        and t in keep
+        and t not in sel.active
+        and spec.values.get(t, 0) > 0
+        # (a value the likelihood cannot bound, e.g. 5e-19 on four taus, is no value to hold)
+        and all(math.isfinite(b) for b in _likelihood_interval(spec, t))
     ]
     if lost:
         for t in lost:
@@ -395,6 +400,12 @@ def _spectral_selection(prob: Problem, spec, active: list[str], null: dict) -> S
         prob.model_error = 0.0
         sel = fit_problem(prob, [t for t in keep if t not in lost], null, 0)
     return sel
+
+
+def _likelihood_interval(spec, term: str) -> tuple[float, float]:
+    """95 % interval of a term's squared coefficient from the block-means likelihood (its
+    Whittle information as the variance)."""
+    return chi2_interval(spec.values[term], spec.variances.get(term, 0.0))
 
 
 def _spectral_label(prob: Problem, sel: Selected) -> str:
@@ -482,7 +493,7 @@ def _finish(
             )
     for t, v in prob.fixed_terms.items():
         # a term of the block-means likelihood, with its interval from the Whittle information
-        lo, hi = chi2_interval(v, spec.variances.get(t, 0.0))
+        lo, hi = _likelihood_interval(spec, t)
         est[t] = Estimate(
             value=math.sqrt(v),
             ci95=(math.sqrt(lo), math.sqrt(hi)),
