@@ -16,6 +16,8 @@ keeps ``scipy.stats`` out of every command's start-up.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.special
 from numpy.typing import ArrayLike
@@ -73,6 +75,13 @@ def normal_isf(p: ArrayLike) -> np.ndarray:
 def normal_sf(x: ArrayLike) -> np.ndarray:
     """Upper tail probability of the standard normal beyond ``x`` (``scipy.stats.norm.sf``)."""
     return scipy.special.ndtr(-np.asarray(x, dtype=np.float64))
+
+
+def sidak_level(alpha: float, share: float) -> float:
+    """The level of each of ``1 / share`` independent tests that together keep the false-alarm
+    rate ``alpha``: ``1 - (1 - alpha)^share`` (Sidak 1967), computed as
+    ``-expm1(share log1p(-alpha))``, which keeps its digits at any small ``alpha``."""
+    return -math.expm1(float(share) * math.log1p(-float(alpha)))
 
 
 def chi2_quantiles(edf: ArrayLike, level: float = CI95) -> tuple[np.ndarray, np.ndarray]:

@@ -262,6 +262,9 @@ def test_white_noise_intervals_cover_and_the_run_test_holds_its_false_alarm_rate
 
 def test_run_alpha_is_sidak_over_the_runs():
     assert run_alpha(0.01, 3) == pytest.approx(1 - 0.99 ** (1 / 3))
+    # where 1 - (1 - alpha)^(1/n) cancels to 0: alpha / n to first order, exactly here
+    assert 1 - (1 - 1e-17) ** (1 / 3) == 0.0
+    assert run_alpha(1e-17, 3) == pytest.approx(1e-17 / 3, rel=1e-15)
     assert 1 - (1 - run_alpha(0.05, 4)) ** 4 == pytest.approx(0.05)
 
 

@@ -282,6 +282,10 @@ def test_bad_input_is_an_input_error():
         with pytest.raises(InputError, match=f"^{param} ") as exc:
             validate_log(log, _specs(), **options)
         assert exc.value.param == param
+    # a false-alarm rate below the smallest p-value of the null draws: no log could fail
+    with pytest.raises(InputError, match=r"^alpha = 1e-300 .* no log could fail") as exc:
+        validate_log(log, _specs(), runs=20, alpha=1e-300)
+    assert exc.value.param == "alpha"
     with pytest.raises(InsufficientDataError, match="denser grid") as exc:
         validate_log(log, _specs(tau_range=(0.02, 0.05)), runs=20, taus="2-per-decade")
     assert exc.value.param == "taus"

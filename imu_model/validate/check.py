@@ -87,11 +87,12 @@ from ..log.imu_log import ImuLog
 from ..model.deviation import CURVE_LIMIT_RATIO
 from ..progress import ProgressCallback
 from ..sim.discrete import TERM_GROUPS, DiscreteAxisModel
-from ..stats import TAIL95, normal_isf
+from ..stats import TAIL95, normal_isf, sidak_level
 from .causes import likely_cause
 from .report import AxisValidation, ValidationReport
 from .specs import AxisSpec, specs_from_model
 from .statistic import (
+    NULL_DRAWS,
     beyond_dead_zone,
     null_draws,
     null_statistics,
@@ -482,6 +483,17 @@ def validate_log(
             f"the log's axes ({', '.join(log.axes)}) and the model's ({', '.join(specs)}) have"
             " none in common"
         )
+    alpha_axis = sidak_level(alpha, 1.0 / len(axes))
+    p_min = 1.0 / (NULL_DRAWS + 1)  # the smallest p-value the null draws can show
+    if alpha_axis < p_min:
+        # below it no log could fail, whatever it holds
+        raise InputError(
+            f"alpha = {alpha:.3g} leaves {alpha_axis:.3g} per axis ({len(axes)} axes), below the"
+            f" smallest p-value of the {NULL_DRAWS:,} null draws (1/{NULL_DRAWS + 1:,}): no log"
+            f" could fail the check; with {len(axes)} axes it must be at least"
+            f" {sidak_level(p_min, len(axes)):.2g}",
+            param="alpha",
+        )
     work, rate_notes = _match_rate(log, dt)
     notes += rate_notes
     tau0 = work.tau0
@@ -531,7 +543,6 @@ def validate_log(
     else:
         simulation.check(**key, grids=grids)
         sims, runs, seed = list(simulation.avar), simulation.runs, simulation.seed
-    alpha_axis = 1.0 - (1.0 - alpha) ** (1.0 / len(axes))
     z_env = float(normal_isf(alpha_axis / 2.0))
     results: dict[str, AxisValidation] = {}
     prepared = []

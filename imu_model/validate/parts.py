@@ -21,6 +21,7 @@ import numpy as np
 from ..exceptions import InputError
 from ..log.imu_log import ImuLog
 from ..names import sensor_of
+from ..stats import sidak_level
 from .check import DEFAULT_ALPHA, validate_log, validate_model
 from .report import ValidationReport
 from .specs import specs_from_model
@@ -75,7 +76,7 @@ def validate_model_logs(
     for (_, log, sp), child in zip(parts, children, strict=True):
         k = len([a for a in log.axes if a in sp])
         # the share of the per-log false-alarm rate that keeps every axis at the same level
-        share = 1.0 - (1.0 - float(alpha)) ** (k / n_total)
+        share = sidak_level(alpha, k / n_total)
         reports.append(validate_log(log, sp, alpha=share, rng=child, **options))
     first = reports[0]
     notes = [f"{s}: {n}" for (s, _, _), r in zip(parts, reports, strict=True) for n in r.notes]

@@ -28,6 +28,7 @@ import numpy as np
 from ..exceptions import ImuModelError, InputError
 from ..log.imu_log import ImuLog
 from ..log.runs import run_name
+from ..stats import sidak_level
 from .check import DEFAULT_ALPHA, with_unusable_axes
 from .parts import validate_model_logs
 from .report import ValidationReport, p_value_text
@@ -39,7 +40,7 @@ RUNS_SCHEMA = "imu_model.validation_runs/1"
 
 def run_alpha(alpha: float, n_runs: int) -> float:
     """The Sidak level of one run for a family false-alarm rate ``alpha`` over ``n_runs``."""
-    return 1.0 - (1.0 - float(alpha)) ** (1.0 / int(n_runs))
+    return sidak_level(alpha, 1.0 / int(n_runs))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
