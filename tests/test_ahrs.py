@@ -253,6 +253,18 @@ def test_a_run_shorter_than_the_evaluation_spacing_is_evaluated_more_often():
     assert "4 runs x 3 s," in res.summary_lines()[0]
 
 
+def test_a_run_too_long_for_the_memory_is_refused_before_any_array(monkeypatch):
+    import imu_model._scratch as scratch
+
+    with pytest.raises(InputError, match="duration_s must be a positive number"):
+        consistency_monte_carlo(NOISE, duration_s=math.inf, runs=2)
+    # 2 runs x 1 h: 36,000 filter steps of 19 doubles per run, 360,000 samples x 6 doubles:
+    # 28.2 MB, more than 80 % of 30 MB
+    monkeypatch.setattr(scratch, "memory_available", lambda: 30_000_000)
+    with pytest.raises(InputError, match=r"needs about 0.0282 GB of memory, more than the 0.03 GB"):
+        consistency_monte_carlo(NOISE, duration_s=3600.0, runs=2)
+
+
 def test_magnetometer_heading_update_bounds_the_heading_and_stays_consistent():
     res = consistency_monte_carlo(NOISE, duration_s=600.0, runs=24, use_heading=True, rng=3)
     assert res.consistent

@@ -310,8 +310,11 @@ def consistency_monte_carlo(
         raise InputError(f"sensor_scale must be positive; got {sensor_scale!r}")
     if use_heading and noise.heading_noise is None:
         raise InputError("use_heading needs AhrsNoise.heading_noise (the magnetometer heading std)")
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise InputError(f"duration_s must be a positive number of seconds; got {duration_s!r}")
     dt = 1.0 / float(sample_rate_hz)
     step_s = every * dt
+    _check_memory(runs, float(duration_s) / step_s, every)
     n_steps = int(round(float(duration_s) / step_s))
     if n_steps < 2:
         raise InputError(
@@ -423,6 +426,22 @@ def consistency_monte_carlo(
             "heading_rms_total_simulated_rad": float(np.sqrt(np.mean(head_err[:, -1, 0] ** 2))),
         },
     )
+
+
+def _check_memory(runs: int, n_steps: float, every: int) -> None:
+    """Refuse a Monte Carlo whose arrays exceed the memory available (before any is made)."""
+    from .._scratch import memory_available
+
+    # per run and filter step: angle increments, accelerometer (and its draw), heading, and up
+    # to three bias states per gyro; per sample of one run: its simulated rates twice
+    need = 8.0 * (runs * n_steps * (10 + 3 * 3) + 6 * n_steps * every)
+    avail = memory_available()
+    if need > 0.8 * avail:
+        raise InputError(
+            f"the AHRS Monte Carlo of {runs} runs x {n_steps * every:.3g} samples needs about"
+            f" {need / 1e9:.3g} GB of memory, more than the {avail / 1e9:.3g} GB available:"
+            " shorter runs or fewer"
+        )
 
 
 def _run_kernel(sm, noise, dt, dangle, acc, head, use_heading, q0, P0, q_true, bias_true, eval_idx):

@@ -11,6 +11,7 @@ or the config changed, not the invocation.
 from __future__ import annotations
 
 import argparse
+import math
 
 from ..defaults import VALIDATE_ALPHA as DEFAULT_ALPHA
 from ..defaults import VALIDATE_RUNS as DEFAULT_RUNS
@@ -167,7 +168,7 @@ def _run(args: argparse.Namespace) -> int:
         },
     )
     check_analysis_options(args.taus)
-    if args.ahrs_runs < 2 or not (args.ahrs_hours > 0):
+    if args.ahrs_runs < 2 or not (math.isfinite(args.ahrs_hours) and args.ahrs_hours > 0):
         raise InputError(
             f"--ahrs-runs must be >= 2 and --ahrs-hours positive; got {args.ahrs_runs},"
             f" {args.ahrs_hours}"
