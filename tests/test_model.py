@@ -352,7 +352,11 @@ def test_inflation_is_explicit_and_recorded():
     for spec, msg in (
         ("noise_density=x", "not a number"),
         ("turbo=2", "cannot inflate"),
-        ("0", "positive"),
+        ("0", "between 0.001 and 1000"),
+        # a model with every white noise deflated to 0 (Rd underflows: a filter that trusts
+        # each sample exactly, which validate met as an OverflowError)
+        ("1e-300", "between 0.001 and 1000"),
+        ("1e4", "between 0.001 and 1000"),
     ):
         with pytest.raises(InputError, match=msg):
             Inflation.parse(spec, reason="r")

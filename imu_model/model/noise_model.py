@@ -537,9 +537,9 @@ class TriadModel:
 class Inflation:
     """Explicit inflation of the model, recorded with its reason.
 
-    ``factors`` maps a key to a factor >= 1 that multiplies a std-like
-    parameter (N, K, and the sigma of every GM state; variances scale by the
-    square).  Keys, most specific first: ``gyro.noise_density`` (sensor and
+    ``factors`` maps a key to a factor between ``1 / MAX_INFLATION`` and
+    :data:`MAX_INFLATION` (above 1 widens) that multiplies a std-like parameter
+    (N, K, and the sigma of every GM state; variances scale by the square).  Keys, most specific first: ``gyro.noise_density`` (sensor and
     term), ``noise_density`` (term), ``gyro`` (sensor), ``all``.
     """
 
@@ -569,9 +569,9 @@ class Inflation:
                     f" ({', '.join(INFLATABLE_TERMS)}) or sensor.term, e.g. gyro.noise_density"
                 )
             f = float(value)
-            if not (math.isfinite(f) and 0 < f <= MAX_INFLATION):
+            if not (math.isfinite(f) and 1.0 / MAX_INFLATION <= f <= MAX_INFLATION):
                 raise InputError(
-                    f"inflation factor for {key} must be a positive number up to"
+                    f"inflation factor for {key} must be between {1.0 / MAX_INFLATION:g} and"
                     f" {MAX_INFLATION:g}; got {value!r}"
                 )
             clean[key] = f
@@ -606,8 +606,9 @@ class Inflation:
         return 1.0
 
 
-#: Largest inflation factor: its square scales variances, and a thousandfold wider noise is
-#: already a different sensor (1e200 would overflow float64).
+#: Largest inflation factor (and its inverse the smallest): its square scales variances, and a
+#: thousandfold wider or narrower noise is already a different sensor (1e200 would overflow
+#: float64, 1e-300 leave a filter trusting each sample exactly).
 MAX_INFLATION = 1e3
 
 
