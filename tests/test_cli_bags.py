@@ -411,6 +411,19 @@ def test_inspect_a_csv(cli, gappy):
     assert doc["ranges"]["gyro_x"]["unit"] == "rad/s" and set(doc["columns"]) >= {"time", "gyro_x"}
 
 
+def test_inspect_reports_the_spread_of_values_near_the_float_limit(cli, tmp_path):
+    # values of 1e300 and 7e300: their squares (and sums) overflow float64; the mean and std
+    # are computed in units of the largest magnitude (it printed inf and --json failed)
+    x = [1e300, 7e300] * 100
+    csv = tmp_path / "huge.csv"
+    rows = "".join(f"{i / 100:.2f},{v!r}\n" for i, v in enumerate(x))
+    csv.write_text("time,gyro_x\n" + rows)
+    doc = json.loads(run_ok(cli, "inspect", csv, "--json")[0])
+    r = doc["ranges"]["gyro_x"]
+    assert r["mean"] == pytest.approx(4e300, rel=1e-12)
+    assert r["std"] == pytest.approx(3e300, rel=1e-12)
+
+
 # --------------------------------------------------------------------------- two rates, one model
 
 GYRO_RATE, ACCEL_RATE, SECONDS = 400.0, 250.0, 60.0

@@ -164,10 +164,14 @@ def _inspect_log(p: Path, path: str, fmt: LogFormat) -> dict[str, Any]:
 def _range(v: np.ndarray, unit: str) -> dict[str, Any]:
     if v.size == 0:
         return {"unit": unit, "min": None, "max": None, "mean": None, "std": None}
+    lo, hi = float(v.min()), float(v.max())
+    # in units of the largest magnitude: the sums of values near 1e300 would overflow
+    scale = max(abs(lo), abs(hi)) or 1.0
+    u = v / scale
     return {
         "unit": unit,
-        "min": float(v.min()),
-        "max": float(v.max()),
-        "mean": float(v.mean()),
-        "std": float(v.std()),
+        "min": lo,
+        "max": hi,
+        "mean": scale * float(u.mean()),
+        "std": scale * float(u.std()),
     }

@@ -539,8 +539,9 @@ class Inflation:
 
     ``factors`` maps a key to a factor between ``1 / MAX_INFLATION`` and
     :data:`MAX_INFLATION` (above 1 widens) that multiplies a std-like parameter
-    (N, K, and the sigma of every GM state; variances scale by the square).  Keys, most specific first: ``gyro.noise_density`` (sensor and
-    term), ``noise_density`` (term), ``gyro`` (sensor), ``all``.
+    (N, K, and the sigma of every GM state; variances scale by the square).
+    Keys, most specific first: ``gyro.noise_density`` (sensor and term),
+    ``noise_density`` (term), ``gyro`` (sensor), ``all``.
     """
 
     factors: dict[str, float]
