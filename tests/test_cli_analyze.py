@@ -147,6 +147,8 @@ def _one_error_line(code, err):
             "line 3",
         ),
         ("gyro_x\n" + "1\n" * 100, ["--rate", "-5"], "-5"),
+        ("gyro_x\n" + "1\n" * 100, ["--rate", "1e-300"], "at least 0.001 Hz"),
+        ("gyro_x\n" + "1\n" * 100, ["--rate", "1e8"], "at most 1e+07 Hz"),
     ],
     ids=[
         "empty",
@@ -156,6 +158,8 @@ def _one_error_line(code, err):
         "no-rate-no-time",
         "non-numeric",
         "negative-rate",
+        "tiny-rate",
+        "huge-rate",
     ],
 )
 def test_bad_input_exits_2_with_one_line(cli, tmp_path, content, options, fragment):

@@ -25,7 +25,7 @@ from ..units import (
     input_factor,
     parse_duration,
 )
-from .schema import MAX_RATE_HZ
+from .schema import MAX_RATE_HZ, MIN_RATE_HZ
 
 __all__ = [
     "CANONICAL_COLUMNS",
@@ -225,6 +225,12 @@ def check_rate(value: Any, what: str) -> float:
     if rate > MAX_RATE_HZ:
         raise InputError(
             f"{what} must be at most {MAX_RATE_HZ:g} Hz (no IMU samples faster); got {value!r}",
+            param=param,
+        )
+    if rate < MIN_RATE_HZ:
+        raise InputError(
+            f"{what} must be at least {MIN_RATE_HZ:g} Hz (one sample in 1000 s is no IMU log);"
+            f" got {value!r}",
             param=param,
         )
     return rate

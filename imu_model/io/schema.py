@@ -37,6 +37,7 @@ __all__ = [
     "MAX_ALIASES",
     "MAX_DEPTH",
     "MAX_RATE_HZ",
+    "MIN_RATE_HZ",
     "read_regular",
     "parse_document",
     "parse_yaml",
@@ -66,6 +67,9 @@ MAX_NODES = 1_000_000
 #: Highest sample rate accepted anywhere: beyond any IMU, and far from where
 #: 1/rate^2 underflows or rate^2 overflows float64.
 MAX_RATE_HZ = 1e7
+#: Lowest: one sample in 1000 s is no IMU log any more, and far from where 1/rate^2 (an Allan
+#: variance's tau^2) overflows float64 (a rate of 1e-300 Hz gave a duration of 2e303 s).
+MIN_RATE_HZ = 1e-3
 #: Most samples a document may claim (10^12: 115 days at 100 kHz).
 MAX_SAMPLES = 10**12
 
@@ -354,7 +358,7 @@ def check_finite_tree(doc: Any, where: str) -> None:
 
 
 def _rate(v: Any, where: str) -> float:
-    return float(_number(v, where, lo=0.0, lo_open=True, hi=MAX_RATE_HZ))
+    return float(_number(v, where, lo=MIN_RATE_HZ, hi=MAX_RATE_HZ))
 
 
 # analysis.json (docs/formats.md §3)
