@@ -253,6 +253,15 @@ def test_a_run_shorter_than_the_evaluation_spacing_is_evaluated_more_often():
     assert "4 runs x 3 s," in res.summary_lines()[0]
 
 
+def test_a_model_without_bias_states_prints_no_bias_nees():
+    white = AxisNoise(noise_density=0.25 * DEG_PER_SQRT_H)
+    noise = AhrsNoise(gyro=(white,) * 3, accel_noise_density=(120 * UG,) * 3)
+    res = consistency_monte_carlo(noise, duration_s=60.0, runs=4, rng=1)
+    assert res.n_states == 3 and math.isnan(res.mean_anees_bias)
+    text = "\n".join(res.summary_lines())
+    assert "nan" not in text and "biases" not in text and "attitude" in text
+
+
 def test_a_run_too_long_for_the_memory_is_refused_before_any_array(monkeypatch):
     import imu_model._scratch as scratch
 

@@ -211,7 +211,13 @@ class AhrsConsistency:
             f" {mag}, sensor noise x{self.sensor_scale:g} of the model",
             f"  average NEES {self.mean_anees:.2f} (95 % bounds {lo:.2f}-{hi:.2f},"
             f" {self.n_states} states): {'consistent' if self.consistent else 'NOT consistent'};"
-            f" attitude {self.mean_anees_attitude:.2f}, biases {self.mean_anees_bias:.2f};"
+            f" attitude {self.mean_anees_attitude:.2f}"
+            + (
+                f", biases {self.mean_anees_bias:.2f}"
+                if math.isfinite(self.mean_anees_bias)
+                else ""
+            )
+            + ";"
             f" {100 * self.fraction_inside:.0f} % of times inside",
             f"  roll/pitch (tilt) error RMS: predicted {self.tilt_rms_predicted / DEG:.4f} deg,"
             f" simulated {self.tilt_rms_simulated / DEG:.4f} deg",
