@@ -149,6 +149,7 @@ def _one_error_line(code, err):
         ("gyro_x\n" + "1\n" * 100, ["--rate", "-5"], "-5"),
         ("gyro_x\n" + "1\n" * 100, ["--rate", "1e-300"], "at least 0.001 Hz"),
         ("gyro_x\n" + "1\n" * 100, ["--rate", "1e8"], "at most 1e+07 Hz"),
+        ("gyro_x\n" + "1\n" * 100, ["--rate", "100", "-o", ""], "file name is empty"),
     ],
     ids=[
         "empty",
@@ -160,6 +161,7 @@ def _one_error_line(code, err):
         "negative-rate",
         "tiny-rate",
         "huge-rate",
+        "empty-output-name",
     ],
 )
 def test_bad_input_exits_2_with_one_line(cli, tmp_path, content, options, fragment):

@@ -298,6 +298,8 @@ def progress_from_args(args: argparse.Namespace):
 
 def output_path(path: str, *, what: str) -> Path:
     """Check before any work that ``path`` can be written (its folder exists)."""
+    if not str(path).strip():
+        raise InputError(f"{what}: the file name is empty")
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():

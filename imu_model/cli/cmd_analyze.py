@@ -214,9 +214,9 @@ def print_table(curves: AllanCurves, *, full: bool, file=None) -> None:
 def run(args: argparse.Namespace) -> int:
     ci = parse_ci(args.ci)
     check_analysis_options(args.taus, args.method)
-    out = output_path(args.output, what="output") if args.output else None
-    csv = output_path(args.csv, what="CSV output") if args.csv else None
-    plot = plot_path(args.plot) if args.plot else None
+    out = output_path(args.output, what="output") if args.output is not None else None
+    csv = output_path(args.csv, what="CSV output") if args.csv is not None else None
+    plot = plot_path(args.plot) if args.plot is not None else None
     check_outputs(
         {"-o": out, "--csv": csv, "--plot": plot},
         {**input_files(args.log, "the log"), "the --log-format file": args.log_format},

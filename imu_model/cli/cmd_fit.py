@@ -331,7 +331,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             "--gauss-markov needs --method fit (the slope method has no Gauss-Markov reading)"
         )
-    out = output_path(args.output, what="output") if args.output else None
+    out = output_path(args.output, what="output") if args.output is not None else None
     check_outputs(
         {"-o": out}, {**input_files(args.input), "the --log-format file": args.log_format}
     )

@@ -154,8 +154,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..validate.check import with_ahrs, with_unusable_axes
     from ..validate.parts import validate_model_logs
 
-    json_path = output_path(args.json, what="JSON report") if args.json else None
-    plot_file = plot_path(args.plot) if args.plot else None
+    json_path = output_path(args.json, what="JSON report") if args.json is not None else None
+    plot_file = plot_path(args.plot) if args.plot is not None else None
     plots = {"--plot": plot_file}
     if plot_file is not None and len(args.log) > 1:  # one figure per run
         plots = {f"--plot of run {i + 1}": _run_plot(plot_file, i) for i in range(len(args.log))}
