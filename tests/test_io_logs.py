@@ -462,6 +462,10 @@ def test_rate_comment_before_the_header(tmp_path):
         match=r"line 1: sample_rate_hz must be a positive sample rate in Hz; got '-5'",
     ):
         read_log(put(tmp_path, "b.csv", "# sample_rate_hz = -5\ngyro_x\n1\n"))
+    # a value that is no number is refused too, not read as an ordinary comment
+    for value in ("nan", "fast"):
+        with pytest.raises(LogFormatError, match=f"sample_rate_hz must be .*; got '{value}'"):
+            read_log(put(tmp_path, "c.csv", f"# sample_rate_hz: {value}\ntime,gyro_x\n0,1\n"))
 
 
 # --------------------------------------------------------------------------- bad input

@@ -42,9 +42,8 @@ _CHUNK = 16 << 20  # bytes per read; the header must fit in the first chunk
 MAX_LISTED = 5
 
 
-_RATE_COMMENT = re.compile(
-    r"^\s*#\s*sample_rate_hz\s*[:=]\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$"
-)
+# any value, so that check_rate refuses "nan" or "fast" instead of the line passing as a comment
+_RATE_COMMENT = re.compile(r"^\s*#\s*sample_rate_hz\s*[:=]\s*(\S+)\s*$")
 
 
 _NUMBER = re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$")
