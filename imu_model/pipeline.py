@@ -346,6 +346,16 @@ def read_inputs(
                 f"{Path(p).name} (run {i + 1}) holds its triads at separate rates; runs of such"
                 " a recording cannot be pooled (give one topic, or analyse each run alone)"
             )
+        sha = src.log.metadata.get("sha256")
+        twin = next(
+            (j for j, o in enumerate(inputs) if sha and o.log.metadata.get("sha256") == sha), None
+        )
+        if twin is not None:
+            # the same bytes twice are one run counted twice, not two independent runs
+            raise InputError(
+                f"{Path(p).name} (run {i + 1}) holds the same bytes as"
+                f" {Path(many[twin]).name} (run {twin + 1}): a run given twice"
+            )
         inputs.append(src)
     # runs read into a scratch folder are joined there too (runs larger than memory)
     pooled = pool_runs([src.log for src in inputs], scratch=options.get("scratch"))

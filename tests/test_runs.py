@@ -297,6 +297,15 @@ def test_read_inputs_records_every_run(files):
     assert len(src.runs) == 3
 
 
+def test_a_run_given_twice_is_refused(files, tmp_path):
+    # the same bytes twice (the same path, or a copy) would count one run as two independent
+    copy = tmp_path / "copy.csv"
+    copy.write_bytes(files["runs"][0].read_bytes())
+    for pair in ([files["runs"][0], files["runs"][0]], [files["runs"][0], copy]):
+        with pytest.raises(InputError, match=r"\(run 2\) holds the same bytes as run1.csv"):
+            read_inputs(pair, accept=("log",))
+
+
 def test_analyze_several_runs_writes_each_in_the_input_block(cli, files, tmp_path):
     out = tmp_path / "a.json"
     code, stdout, err = cli("analyze", *files["runs"], "-o", out, "-q")
