@@ -173,6 +173,16 @@ def test_an_alias_bomb_is_refused_within_the_budget(tmp_path):
     }
 
 
+def test_an_exponent_without_a_decimal_point_is_a_number():
+    # YAML 1.1 (PyYAML) reads 1e-3 as the string '1e-3': a rate_hz or dt written so was
+    # refused as "must be a number; got '1e300'"
+    from imu_model.io.schema import parse_yaml
+
+    doc = parse_yaml("a: 1e3\nb: -2.5E-4\nc: 1.0e-05\nd: 12\ne: 1e\nf: .5e1\n", "t")
+    assert doc == {"a": 1000.0, "b": -0.00025, "c": 1e-05, "d": 12, "e": "1e", "f": 5.0}
+    assert isinstance(doc["a"], float)
+
+
 def test_non_regular_files_are_refused_without_blocking(tmp_path, base):
     import os
 

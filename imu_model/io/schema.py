@@ -186,6 +186,13 @@ def _safe_loader():
                 self._sizes[id(node)] = size
             return node
 
+    # YAML 1.1 (PyYAML) reads an exponent without a decimal point (1e-3, 2E+5) as a string;
+    # YAML 1.2 and every person writing one mean a number
+    BudgetLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."),
+    )
     return BudgetLoader
 
 
