@@ -520,3 +520,41 @@ def test_cli_ctrl_c_exits_130(cli, tmp_path, monkeypatch):
     code, _, err = cli("fleet", log, "-o", tmp_path / "out")
     assert code == 130
     assert "the same command again analyses only the others" in err
+
+
+# ----------------------------------------------------------------------------- the screening
+
+
+def _static_csv(path: Path, n: int, *, scale: float = 1e-3, seed: int = 3) -> Path:
+    """A 100 Hz gyro triad at rest, ``n`` samples of white noise of std ``scale`` (rad/s)."""
+    rng = np.random.default_rng(seed)
+    rows = ["time,gyro_x,gyro_y,gyro_z"]
+    for i, g in enumerate(rng.normal(0.0, scale, size=(n, 3))):
+        rows.append(f"{i / 100.0:.2f}," + ",".join(f"{v:.6e}" for v in g))
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _unit_refused_as_analyze(cli, log: Path, tmp_path: Path, words: str) -> None:
+    """The unit fails with analyze's own message, and gives no model to the fleet."""
+    from imu_model.fleet.unit import UnitOptions, analyse_unit
+
+    code, _, err = cli("analyze", log, "-q")
+    assert code == 2 and words in err, err
+    said = err.strip().removeprefix("error: ")
+    out = tmp_path / "out"
+    res = analyse_unit(str(log), "u", str(log), str(out), UnitOptions(created_utc=CREATED))
+    assert not res.ok and res.error == said and res.cacheable
+    assert res.outputs == () and not (out / "units" / "u" / "noise.yaml").exists()
+
+
+def test_a_unit_too_short_for_analyze_is_refused_with_its_message(cli, tmp_path):
+    # 50 samples: analyze and generate need 100 (log.sanity.MIN_ANALYSIS_SAMPLES)
+    log = _static_csv(tmp_path / "l50.csv", 50)
+    _unit_refused_as_analyze(cli, log, tmp_path, "has 50 samples per axis")
+
+
+def test_a_unit_float64_cannot_square_is_refused_with_analyzes_message(cli, tmp_path):
+    # values near 1e151: their squares overflow float64 (log.sanity.REPRESENTABLE)
+    log = _static_csv(tmp_path / "big.csv", 200, scale=1e151)
+    _unit_refused_as_analyze(cli, log, tmp_path, "squares overflow float64")

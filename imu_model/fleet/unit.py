@@ -19,9 +19,14 @@ An error the input causes (a file that cannot be read, a log too short for
 the analysis) is a result too, kept like any other; an unexpected one is
 reported but retried by the next run.
 
-Axes whose data are stuck (:mod:`imu_model.log.quality`) are left out of the
-analysis: their samples are not the sensor's noise.  Their rows carry the
-finding as their error; the other axes are analysed.
+Each log is screened as ``imu-model analyze`` and ``generate`` screen theirs
+(:func:`imu_model.pipeline.screen_log`, with the same limits): a log too short
+for an Allan analysis, or whose numbers float64 cannot square, is an error of
+the unit, with the same message.  Axes whose data are stuck
+(:mod:`imu_model.log.quality`), or stuck or clipped for as much of the log as
+the screening leaves out, are left out of the analysis: their samples are not
+the sensor's noise.  Their rows carry the finding as their error; the other
+axes are analysed.
 
 .. autosummary::
    UnitOptions
@@ -421,9 +426,16 @@ def _analyse(
     from ..io.noise_yaml import write_noise_model
     from ..log.quality import check_log
 
-    log = read_log(path, options.log_format)
+    from ..pipeline import screen_log
+
+    raw = read_log(path, options.log_format)
+    # the checks and limits of every command that analyses a log (analyze, generate): a log
+    # too short for an Allan analysis or whose numbers float64 cannot square is refused, as
+    # there; an axis stuck or clipped for much of the log is left out, with the reason
+    log = screen_log(raw, options.log_format)
+    screened_out = dict(log.metadata.get("unusable_axes", {}))
     quality = check_log(
-        log, stuck_alpha=options.stuck_alpha, stuck_min_run_s=options.stuck_min_run_s
+        raw, stuck_alpha=options.stuck_alpha, stuck_min_run_s=options.stuck_min_run_s
     )
     fields: dict[str, Any] = {
         "samples": log.n_samples,
@@ -438,6 +450,9 @@ def _analyse(
     for f in quality.findings:
         if isinstance(f, StuckAxis):
             axes[f.axis] = AxisResult(axis=f.axis, status="error", error=f.text())
+    for axis, why in screened_out.items():
+        if axis not in axes:
+            axes[axis] = AxisResult(axis=axis, status="error", error=why)
     usable = [a for a in log.axes if a not in axes]
     if not usable:
         fields["axes"] = axes
@@ -515,7 +530,7 @@ def _analyse(
             validation_p_value=None if v is None else float(v.p_value),
             validation_cause=None if v is None else v.cause,
         )
-    fields["axes"] = {a: axes[a] for a in log.axes}
+    fields["axes"] = {a: axes[a] for a in raw.axes}
     fields["notes"] = tuple(log.notes) + (tuple(model.notes) if model is not None else ())
     if model is None:
         fields["status"] = "error"
