@@ -558,3 +558,61 @@ def test_a_unit_float64_cannot_square_is_refused_with_analyzes_message(cli, tmp_
     # values near 1e151: their squares overflow float64 (log.sanity.REPRESENTABLE)
     log = _static_csv(tmp_path / "big.csv", 200, scale=1e151)
     _unit_refused_as_analyze(cli, log, tmp_path, "squares overflow float64")
+
+
+# ----------------------------------------------------------------------------- the options
+
+
+def _noise_yaml(path: Path) -> Path:
+    """A white-noise gyro model (N = 1e-3 rad/s/sqrt(Hz) per axis) at 100 Hz."""
+    from imu_model.identify.coefficients import NoiseCoefficients
+    from imu_model.io.noise_yaml import write_noise_model
+    from imu_model.model.build import build_model
+
+    axes = {}
+    for a in ("gyro_x", "gyro_y", "gyro_z"):
+        unit = term_unit(a, "noise_density")
+        n = Estimate(value=1e-3, ci95=(0.98e-3, 1.02e-3), unit=unit, tau_range=(0.01, 5.0))
+        axes[a] = AxisCoefficients(axis=a, noise_density=n)
+    coef = NoiseCoefficients(sample_rate_hz=100.0, estimator="overlapping", axes=axes)
+    write_noise_model(build_model(coef), path)
+    return path
+
+
+@pytest.mark.parametrize(
+    "option, words",
+    [
+        (
+            ["--runs", "5"],
+            "--runs must be an integer >= 20 (the null distribution needs them); got 5",
+        ),
+        (["--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+    ],
+)
+def test_cli_refuses_validation_options_once_before_any_unit(cli, tmp_path, option, words):
+    # as imu-model validate refuses them (exit 2, the flag named), not as every unit's error
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 200, seed=i) for i in (1, 2)]
+    model = _noise_yaml(tmp_path / "n.yaml")
+    code, _, err = cli("validate", model, logs[0], *option, "-q")
+    assert code == 2 and words in err, err
+    out = tmp_path / "out"
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--against", model, *option, "-q")
+    assert code == 2 and err == f"error: {words}\n" and stdout == ""
+    assert not out.exists()
+
+
+def test_cli_refuses_a_model_the_validation_cannot_use_before_any_unit(cli, tmp_path, monkeypatch):
+    # specs_from_model depends on the model only: what it refuses, every unit would fail on
+    from imu_model.exceptions import InputError as Refused
+    from imu_model.validate import specs
+
+    def refuse(model, **_):
+        raise Refused("the model's white noise cannot be simulated")
+
+    monkeypatch.setattr(specs, "specs_from_model", refuse)
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 200, seed=i) for i in (1, 2)]
+    model = _noise_yaml(tmp_path / "n.yaml")
+    out = tmp_path / "out"
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--against", model, "-q")
+    assert code == 2 and stdout == "" and not out.exists()
+    assert err == "error: --against: the model's white noise cannot be simulated\n"

@@ -258,6 +258,43 @@ def assemble(
     )
 
 
+def _check_validation_options(runs: Any, alpha: Any, seed: Any) -> None:
+    """The options of the validation against ``against``, refused before any unit runs (each
+    unit would fail alike), by the checks of the validation itself."""
+    from ..validate.check import DEFAULT_TOLERANCE
+    from ..validate.check import _check_options as check_options
+
+    try:
+        check_options(runs, alpha, DEFAULT_TOLERANCE, "overlapping")
+    except InputError as exc:
+        # the validation's runs and alpha are this function's validation_runs and _alpha
+        name = f"validation_{exc.param}"
+        raise InputError(exc.worded_for({exc.param: name}), param=name) from None
+    import numpy as np
+
+    try:
+        # the simulations' generator is numpy's: what it refuses as a seed, the validation would
+        np.random.default_rng(seed)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"validation_seed must be a non-negative integer; got {seed!r}",
+            param="validation_seed",
+        ) from None
+
+
+def _check_against(reference: Any) -> None:
+    """Refuse a model the validation cannot use before any unit runs: its per-axis inputs
+    (:func:`imu_model.validate.specs.specs_from_model`) depend on the model only, so every
+    unit would fail on them alike."""
+    from ..exceptions import ImuModelError
+    from ..validate.specs import specs_from_model
+
+    try:
+        specs_from_model(reference)
+    except ImuModelError as exc:
+        raise InputError(f"against: {exc}", param="against") from None
+
+
 def run_fleet(
     paths: Sequence[str | Path] = (),
     out_dir: str | Path | None = None,
@@ -326,8 +363,10 @@ def run_fleet(
     ------
     InputError
         Before any work: no or several input sources, an empty list, a glob
-        matching nothing, missing files, a bad percentile, an unreadable
-        ``against`` model, an unreachable scheduler.  A bad unit is a row
+        matching nothing, missing files, a bad percentile, validation options
+        the validation refuses (``validation_runs`` under 20, a negative
+        ``validation_seed``), an ``against`` model that cannot be read or
+        validated against, an unreachable scheduler.  A bad unit is a row
         with its error, never an exception.
     """
     percentile = check_percentile(percentile)
@@ -336,6 +375,7 @@ def run_fleet(
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError(f"margin must be >= 0; got {margin!r}", param="margin")
     check_estimator(estimator)
+    _check_validation_options(validation_runs, validation_alpha, validation_seed)
     specs = tuple(units) if units is not None else unit_specs(paths, list_file=list_file, glob=glob)
     if not specs:
         raise InputError("units: the fleet has no unit", param="units")
@@ -365,9 +405,10 @@ def run_fleet(
                 param="against",
             )
         try:
-            read_noise_model(against_path)
+            reference = read_noise_model(against_path)
         except ConfigError as exc:
             raise InputError(f"against: {exc}", param="against") from None
+        _check_against(reference)
         against_sha = file_sha256(against_path)
     prov = {**dict(provenance or {})}
     from ..pipeline import base_provenance

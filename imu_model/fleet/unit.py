@@ -425,7 +425,6 @@ def _analyse(
     from ..io.logs import read_log
     from ..io.noise_yaml import write_noise_model
     from ..log.quality import check_log
-
     from ..pipeline import screen_log
 
     raw = read_log(path, options.log_format)
