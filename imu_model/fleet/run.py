@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..defaults import VALIDATE_ALPHA, VALIDATE_RUNS, VALIDATE_SEED
+from ..defaults import VALIDATE_ALPHA, VALIDATE_MIN_RUNS, VALIDATE_RUNS, VALIDATE_SEED
 from ..exceptions import ConfigError, ImuModelWarning, InputError
 from ..log.quality import RATE_TOLERANCE, RateOffNominal, check_rate
 from ..names import check_estimator
@@ -258,20 +258,22 @@ def assemble(
     )
 
 
-def _check_validation_options(runs: Any, alpha: Any, seed: Any) -> None:
+def _check_validation_options(runs: Any, seed: Any) -> None:
     """The options of the validation against ``against``, refused before any unit runs (each
-    unit would fail alike), by the checks of the validation itself."""
-    from ..validate.check import DEFAULT_TOLERANCE
-    from ..validate.check import _check_options as check_options
-
-    try:
-        check_options(runs, alpha, DEFAULT_TOLERANCE, "overlapping")
-    except InputError as exc:
-        # the validation's runs and alpha are this function's validation_runs and _alpha
-        name = f"validation_{exc.param}"
-        raise InputError(exc.worded_for({exc.param: name}), param=name) from None
+    unit would fail alike), with the validation's limit and wording."""
     import numpy as np
 
+    # the rule of imu_model.validate.check (whose checker is private to it): runs >= 20
+    try:
+        r = int(runs)
+    except (TypeError, ValueError):
+        r = None
+    if r is None or r != runs or r < VALIDATE_MIN_RUNS:
+        raise InputError(
+            f"validation_runs must be an integer >= {VALIDATE_MIN_RUNS} (the null distribution"
+            f" needs them); got {runs!r}",
+            param="validation_runs",
+        )
     try:
         # the simulations' generator is numpy's: what it refuses as a seed, the validation would
         np.random.default_rng(seed)
@@ -375,7 +377,7 @@ def run_fleet(
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError(f"margin must be >= 0; got {margin!r}", param="margin")
     check_estimator(estimator)
-    _check_validation_options(validation_runs, validation_alpha, validation_seed)
+    _check_validation_options(validation_runs, validation_seed)
     specs = tuple(units) if units is not None else unit_specs(paths, list_file=list_file, glob=glob)
     if not specs:
         raise InputError("units: the fleet has no unit", param="units")
