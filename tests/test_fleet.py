@@ -616,3 +616,33 @@ def test_cli_refuses_a_model_the_validation_cannot_use_before_any_unit(cli, tmp_
     code, stdout, err = cli("fleet", *logs, "-o", out, "--against", model, "-q")
     assert code == 2 and stdout == "" and not out.exists()
     assert err == "error: --against: the model's white noise cannot be simulated\n"
+
+
+# ----------------------------------------------------------------------------- no usable unit
+
+
+def _in_process(monkeypatch) -> None:
+    """Units analysed one after the other in this process, without a Dask cluster."""
+    from imu_model.fleet import run
+    from imu_model.fleet.unit import analyse_unit
+
+    def serial(specs, out_dir, options, **_):
+        return [analyse_unit(str(s.path), s.unit, s.given, str(out_dir), options) for s in specs]
+
+    monkeypatch.setattr(run, "run_units", serial)
+
+
+def test_cli_a_batch_without_a_usable_unit_exits_2(cli, tmp_path, monkeypatch):
+    # exit 2 (docs/formats.md section 10: data that cannot give the result asked for), one line
+    _in_process(monkeypatch)
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 150, seed=i) for i in (1, 2)]
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "fleet-noise.yaml").write_text("an earlier batch's model\n")
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--skip", "100", "-q")
+    assert code == 2 and stdout == "" and err.count("\n") == 1, err
+    assert err.startswith("error: no unit could be analysed (2 of 2: u1 and 1 more: --skip")
+    assert f"each unit's error is in {out / 'fleet.csv'}" in err
+    # the units' errors stay in the table; a fleet model of another batch does not
+    assert (out / "fleet.csv").read_text().count("leave 0 samples") == 2
+    assert not (out / "fleet-noise.yaml").exists()

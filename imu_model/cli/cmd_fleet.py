@@ -35,8 +35,9 @@ cluster), then compare the units.  DIR receives:
 A unit stands out when a term's 95 % interval lies wholly above the fleet's
 percentile by more than 5 % (terms the fleet model lacks are listed apart in
 fleet.md), when it fails the validation against --against, has a stuck or
-saturated axis, or its sample rate is off the fleet's.  A unit that cannot be
-analysed is a row with its error; the batch goes on.  Each
+saturated axis, or its sample rate is off the fleet's.  Each log is screened as
+imu-model analyze screens it; a unit that cannot be analysed is a row with its
+error, and the batch goes on (exit 2 when no unit could be).  Each
 unit's results are written as it finishes; the same command run again reuses
 every unit whose log (SHA-256) and options are unchanged, so an interrupted
 batch loses only the units in flight.
@@ -215,8 +216,44 @@ def run(args: argparse.Namespace) -> int:
         raise
     if progress is not None:
         progress.close()
+    if result.model is None:
+        raise _no_fleet_model(result)
     _print_summary(result)
     return 0
+
+
+#: How many distinct unit errors the error line of a batch without a fleet model quotes.
+_ERRORS_QUOTED = 3
+
+
+def _no_fleet_model(result) -> InputError:
+    """The error of a batch that gave no fleet model (exit 2: the data cannot give the result
+    asked for); the units' rows, fleet.csv and fleet.md say the rest."""
+    import dataclasses
+
+    from ..io.log_format import LogFormat
+
+    units = result.units
+    failed = [r for r in units if not r.ok]
+    where = f"each unit's error is in {result.files['table']}"
+    if len(failed) < len(units):
+        why = "; ".join(result.notes) or "no unit's axis could enter it"
+        return InputError(f"no fleet model: {why}; {where}")
+    by_error: dict[str, list[str]] = {}
+    for r in failed:
+        by_error.setdefault(r.error or "unknown error", []).append(r.unit)
+    quoted = []
+    for error, names in list(by_error.items())[:_ERRORS_QUOTED]:
+        who = names[0] if len(names) == 1 else f"{names[0]} and {len(names) - 1} more"
+        quoted.append(f"{who}: {error}")
+    if len(by_error) > _ERRORS_QUOTED:
+        quoted.append(f"{len(by_error) - _ERRORS_QUOTED} other errors")
+    # the units' errors name the reading's parameters (skip_s): the flags here (--skip)
+    mentions = tuple(f.name for f in dataclasses.fields(LogFormat))
+    return InputError(
+        f"no unit could be analysed ({len(failed)} of {len(units)}: {'; '.join(quoted)}); {where}",
+        mentions=mentions,
+    )
 
 
 def _print_summary(result) -> None:
@@ -239,5 +276,3 @@ def _print_summary(result) -> None:
     files = result.files
     written = ", ".join(str(files[k]) for k in ("table", "report", "model") if k in files)
     print(f"wrote {written} and {result.out_dir / 'units'}/<unit>/")
-    if result.model is None:
-        print("no fleet model: no unit gave coefficients")

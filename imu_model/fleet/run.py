@@ -229,6 +229,9 @@ def assemble(
         if model is not None:
             write_noise_model(model, out / FLEET_FILES["model"])  # atomic
             files["model"] = out / FLEET_FILES["model"]
+    if model is None:
+        # an earlier batch's fleet model in the folder is not this batch's
+        (out / FLEET_FILES["model"]).unlink(missing_ok=True)
     files["report"] = write_fleet_report(
         out,
         results=results,
