@@ -11,6 +11,7 @@ or the config changed, not the invocation.
 from __future__ import annotations
 
 import argparse
+import math
 
 from ..defaults import VALIDATE_ALPHA as DEFAULT_ALPHA
 from ..defaults import VALIDATE_RUNS as DEFAULT_RUNS
@@ -153,8 +154,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..validate.check import with_ahrs, with_unusable_axes
     from ..validate.parts import validate_model_logs
 
-    json_path = output_path(args.json, what="JSON report") if args.json else None
-    plot_file = plot_path(args.plot) if args.plot else None
+    json_path = output_path(args.json, what="JSON report") if args.json is not None else None
+    plot_file = plot_path(args.plot) if args.plot is not None else None
     plots = {"--plot": plot_file}
     if plot_file is not None and len(args.log) > 1:  # one figure per run
         plots = {f"--plot of run {i + 1}": _run_plot(plot_file, i) for i in range(len(args.log))}
@@ -167,7 +168,7 @@ def _run(args: argparse.Namespace) -> int:
         },
     )
     check_analysis_options(args.taus)
-    if args.ahrs_runs < 2 or not (args.ahrs_hours > 0):
+    if args.ahrs_runs < 2 or not (math.isfinite(args.ahrs_hours) and args.ahrs_hours > 0):
         raise InputError(
             f"--ahrs-runs must be >= 2 and --ahrs-hours positive; got {args.ahrs_runs},"
             f" {args.ahrs_hours}"
