@@ -520,3 +520,129 @@ def test_cli_ctrl_c_exits_130(cli, tmp_path, monkeypatch):
     code, _, err = cli("fleet", log, "-o", tmp_path / "out")
     assert code == 130
     assert "the same command again analyses only the others" in err
+
+
+# ----------------------------------------------------------------------------- the screening
+
+
+def _static_csv(path: Path, n: int, *, scale: float = 1e-3, seed: int = 3) -> Path:
+    """A 100 Hz gyro triad at rest, ``n`` samples of white noise of std ``scale`` (rad/s)."""
+    rng = np.random.default_rng(seed)
+    rows = ["time,gyro_x,gyro_y,gyro_z"]
+    for i, g in enumerate(rng.normal(0.0, scale, size=(n, 3))):
+        rows.append(f"{i / 100.0:.2f}," + ",".join(f"{v:.6e}" for v in g))
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _unit_refused_as_analyze(cli, log: Path, tmp_path: Path, words: str) -> None:
+    """The unit fails with analyze's own message, and gives no model to the fleet."""
+    from imu_model.fleet.unit import UnitOptions, analyse_unit
+
+    code, _, err = cli("analyze", log, "-q")
+    assert code == 2 and words in err, err
+    said = err.strip().removeprefix("error: ")
+    out = tmp_path / "out"
+    res = analyse_unit(str(log), "u", str(log), str(out), UnitOptions(created_utc=CREATED))
+    assert not res.ok and res.error == said and res.cacheable
+    assert res.outputs == () and not (out / "units" / "u" / "noise.yaml").exists()
+
+
+def test_a_unit_too_short_for_analyze_is_refused_with_its_message(cli, tmp_path):
+    # 50 samples: analyze and generate need 100 (log.sanity.MIN_ANALYSIS_SAMPLES)
+    log = _static_csv(tmp_path / "l50.csv", 50)
+    _unit_refused_as_analyze(cli, log, tmp_path, "has 50 samples per axis")
+
+
+def test_a_unit_float64_cannot_square_is_refused_with_analyzes_message(cli, tmp_path):
+    # values near 1e151: their squares overflow float64 (log.sanity.REPRESENTABLE)
+    log = _static_csv(tmp_path / "big.csv", 200, scale=1e151)
+    _unit_refused_as_analyze(cli, log, tmp_path, "squares overflow float64")
+
+
+# ----------------------------------------------------------------------------- the options
+
+
+def _noise_yaml(path: Path) -> Path:
+    """A white-noise gyro model (N = 1e-3 rad/s/sqrt(Hz) per axis) at 100 Hz."""
+    from imu_model.identify.coefficients import NoiseCoefficients
+    from imu_model.io.noise_yaml import write_noise_model
+    from imu_model.model.build import build_model
+
+    axes = {}
+    for a in ("gyro_x", "gyro_y", "gyro_z"):
+        unit = term_unit(a, "noise_density")
+        n = Estimate(value=1e-3, ci95=(0.98e-3, 1.02e-3), unit=unit, tau_range=(0.01, 5.0))
+        axes[a] = AxisCoefficients(axis=a, noise_density=n)
+    coef = NoiseCoefficients(sample_rate_hz=100.0, estimator="overlapping", axes=axes)
+    write_noise_model(build_model(coef), path)
+    return path
+
+
+@pytest.mark.parametrize(
+    "option, words",
+    [
+        (
+            ["--runs", "5"],
+            "--runs must be an integer >= 20 (the null distribution needs them); got 5",
+        ),
+        (["--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+    ],
+)
+def test_cli_refuses_validation_options_once_before_any_unit(cli, tmp_path, option, words):
+    # as imu-model validate refuses them (exit 2, the flag named), not as every unit's error
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 200, seed=i) for i in (1, 2)]
+    model = _noise_yaml(tmp_path / "n.yaml")
+    code, _, err = cli("validate", model, logs[0], *option, "-q")
+    assert code == 2 and words in err, err
+    out = tmp_path / "out"
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--against", model, *option, "-q")
+    assert code == 2 and err == f"error: {words}\n" and stdout == ""
+    assert not out.exists()
+
+
+def test_cli_refuses_a_model_the_validation_cannot_use_before_any_unit(cli, tmp_path, monkeypatch):
+    # specs_from_model depends on the model only: what it refuses, every unit would fail on
+    from imu_model.exceptions import InputError as Refused
+    from imu_model.validate import specs
+
+    def refuse(model, **_):
+        raise Refused("the model's white noise cannot be simulated")
+
+    monkeypatch.setattr(specs, "specs_from_model", refuse)
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 200, seed=i) for i in (1, 2)]
+    model = _noise_yaml(tmp_path / "n.yaml")
+    out = tmp_path / "out"
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--against", model, "-q")
+    assert code == 2 and stdout == "" and not out.exists()
+    assert err == "error: --against: the model's white noise cannot be simulated\n"
+
+
+# ----------------------------------------------------------------------------- no usable unit
+
+
+def _in_process(monkeypatch) -> None:
+    """Units analysed one after the other in this process, without a Dask cluster."""
+    from imu_model.fleet import run
+    from imu_model.fleet.unit import analyse_unit
+
+    def serial(specs, out_dir, options, **_):
+        return [analyse_unit(str(s.path), s.unit, s.given, str(out_dir), options) for s in specs]
+
+    monkeypatch.setattr(run, "run_units", serial)
+
+
+def test_cli_a_batch_without_a_usable_unit_exits_2(cli, tmp_path, monkeypatch):
+    # exit 2 (docs/formats.md section 10: data that cannot give the result asked for), one line
+    _in_process(monkeypatch)
+    logs = [_static_csv(tmp_path / f"u{i}.csv", 150, seed=i) for i in (1, 2)]
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "fleet-noise.yaml").write_text("an earlier batch's model\n")
+    code, stdout, err = cli("fleet", *logs, "-o", out, "--skip", "100", "-q")
+    assert code == 2 and stdout == "" and err.count("\n") == 1, err
+    assert err.startswith("error: no unit could be analysed (2 of 2: u1 and 1 more: --skip")
+    assert f"each unit's error is in {out / 'fleet.csv'}" in err
+    # the units' errors stay in the table; a fleet model of another batch does not
+    assert (out / "fleet.csv").read_text().count("leave 0 samples") == 2
+    assert not (out / "fleet-noise.yaml").exists()

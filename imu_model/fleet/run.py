@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..defaults import VALIDATE_ALPHA, VALIDATE_RUNS, VALIDATE_SEED
+from ..defaults import VALIDATE_ALPHA, VALIDATE_MIN_RUNS, VALIDATE_RUNS, VALIDATE_SEED
 from ..exceptions import ConfigError, ImuModelWarning, InputError
 from ..log.quality import RATE_TOLERANCE, RateOffNominal, check_rate
 from ..names import check_estimator
@@ -229,6 +229,9 @@ def assemble(
         if model is not None:
             write_noise_model(model, out / FLEET_FILES["model"])  # atomic
             files["model"] = out / FLEET_FILES["model"]
+    if model is None:
+        # an earlier batch's fleet model in the folder is not this batch's
+        (out / FLEET_FILES["model"]).unlink(missing_ok=True)
     files["report"] = write_fleet_report(
         out,
         results=results,
@@ -256,6 +259,45 @@ def assemble(
         notes=tuple(notes),
         files=files,
     )
+
+
+def _check_validation_options(runs: Any, seed: Any) -> None:
+    """The options of the validation against ``against``, refused before any unit runs (each
+    unit would fail alike), with the validation's limit and wording."""
+    import numpy as np
+
+    # the rule of imu_model.validate.check (whose checker is private to it): runs >= 20
+    try:
+        r = int(runs)
+    except (TypeError, ValueError):
+        r = None
+    if r is None or r != runs or r < VALIDATE_MIN_RUNS:
+        raise InputError(
+            f"validation_runs must be an integer >= {VALIDATE_MIN_RUNS} (the null distribution"
+            f" needs them); got {runs!r}",
+            param="validation_runs",
+        )
+    try:
+        # the simulations' generator is numpy's: what it refuses as a seed, the validation would
+        np.random.default_rng(seed)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"validation_seed must be a non-negative integer; got {seed!r}",
+            param="validation_seed",
+        ) from None
+
+
+def _check_against(reference: Any) -> None:
+    """Refuse a model the validation cannot use before any unit runs: its per-axis inputs
+    (:func:`imu_model.validate.specs.specs_from_model`) depend on the model only, so every
+    unit would fail on them alike."""
+    from ..exceptions import ImuModelError
+    from ..validate.specs import specs_from_model
+
+    try:
+        specs_from_model(reference)
+    except ImuModelError as exc:
+        raise InputError(f"against: {exc}", param="against") from None
 
 
 def run_fleet(
@@ -326,8 +368,10 @@ def run_fleet(
     ------
     InputError
         Before any work: no or several input sources, an empty list, a glob
-        matching nothing, missing files, a bad percentile, an unreadable
-        ``against`` model, an unreachable scheduler.  A bad unit is a row
+        matching nothing, missing files, a bad percentile, validation options
+        the validation refuses (``validation_runs`` under 20, a negative
+        ``validation_seed``), an ``against`` model that cannot be read or
+        validated against, an unreachable scheduler.  A bad unit is a row
         with its error, never an exception.
     """
     percentile = check_percentile(percentile)
@@ -336,6 +380,7 @@ def run_fleet(
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError(f"margin must be >= 0; got {margin!r}", param="margin")
     check_estimator(estimator)
+    _check_validation_options(validation_runs, validation_seed)
     specs = tuple(units) if units is not None else unit_specs(paths, list_file=list_file, glob=glob)
     if not specs:
         raise InputError("units: the fleet has no unit", param="units")
@@ -365,9 +410,10 @@ def run_fleet(
                 param="against",
             )
         try:
-            read_noise_model(against_path)
+            reference = read_noise_model(against_path)
         except ConfigError as exc:
             raise InputError(f"against: {exc}", param="against") from None
+        _check_against(reference)
         against_sha = file_sha256(against_path)
     prov = {**dict(provenance or {})}
     from ..pipeline import base_provenance
