@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..defaults import VALIDATE_ALPHA, VALIDATE_MIN_RUNS, VALIDATE_RUNS, VALIDATE_SEED
+from ..defaults import VALIDATE_ALPHA, VALIDATE_RUNS, VALIDATE_SEED
 from ..exceptions import ConfigError, ImuModelWarning, InputError
 from ..log.quality import RATE_TOLERANCE, RateOffNominal, check_rate
 from ..names import check_estimator
@@ -266,17 +266,9 @@ def _check_validation_options(runs: Any, seed: Any) -> None:
     unit would fail alike), with the validation's limit and wording."""
     import numpy as np
 
-    # the rule of imu_model.validate.check (whose checker is private to it): runs >= 20
-    try:
-        r = int(runs)
-    except (TypeError, ValueError):
-        r = None
-    if r is None or r != runs or r < VALIDATE_MIN_RUNS:
-        raise InputError(
-            f"validation_runs must be an integer >= {VALIDATE_MIN_RUNS} (the null distribution"
-            f" needs them); got {runs!r}",
-            param="validation_runs",
-        )
+    from ..validate.check import check_runs
+
+    check_runs(runs, param="validation_runs")
     try:
         # the simulations' generator is numpy's: what it refuses as a seed, the validation would
         np.random.default_rng(seed)

@@ -107,6 +107,7 @@ __all__ = [
     "DEFAULT_TAUS",
     "RATE_TOLERANCE",
     "ModelSimulation",
+    "check_runs",
     "validate_log",
     "validate_model",
     "with_unusable_axes",
@@ -372,19 +373,24 @@ def _add_null_draws(simulation: ModelSimulation, axes, zones) -> None:
             simulation.null_draws[key] = fut.result()
 
 
-def _check_options(runs, alpha, tolerance, estimator) -> tuple[int, float, float]:
+def check_runs(runs, param: str = "runs") -> int:
+    """``runs``, the simulated logs of a validation, as an int >= :data:`MIN_RUNS`;
+    InputError naming ``param`` otherwise."""
     try:
         r = int(runs)
     except (TypeError, ValueError):
+        r = None
+    if r is None or r != runs or r < MIN_RUNS:
         raise InputError(
-            f"runs must be an integer >= {MIN_RUNS}; got {runs!r}", param="runs"
-        ) from None
-    if r != runs or r < MIN_RUNS:
-        raise InputError(
-            f"runs must be an integer >= {MIN_RUNS} (the null distribution needs them);"
+            f"{param} must be an integer >= {MIN_RUNS} (the null distribution needs them);"
             f" got {runs!r}",
-            param="runs",
+            param=param,
         )
+    return r
+
+
+def _check_options(runs, alpha, tolerance, estimator) -> tuple[int, float, float]:
+    r = check_runs(runs)
     a = float(alpha)
     if not (0.0 < a < 0.5):
         raise InputError(
