@@ -50,3 +50,56 @@ def test_demo_runs_the_pipeline_and_recovers_the_preset(cli, tmp_path):
     # half an hour is short for the bias terms on some axes: the verdict then lists the
     # warnings under it ("**Result: PASS, with N warnings:**")
     assert "## Validation by simulation" in report and "**Result: PASS" in report
+
+
+# ---- hardening (CLI sweep): every refusal is exit 2 before anything is written ----------
+
+
+def test_demo_refuses_a_duration_the_memory_cannot_hold(cli, tmp_path, monkeypatch):
+    import imu_model._scratch
+    from imu_model.cli.cmd_demo import demo_peak_bytes
+
+    # 100 MB available: the demo may use 50 MB; the default 2 h (720,000 samples of 6 axes)
+    # needs 720,000 x (8 x 7 + 96) bytes = 109 MB
+    monkeypatch.setattr(imu_model._scratch, "memory_available", lambda: 100_000_000)
+    assert demo_peak_bytes(720_000, 6) == 720_000 * 152
+    out = tmp_path / "d"
+    code, _, err = cli("demo", "--out", out, "-q")
+    assert code == 2
+    assert err.startswith("error: --duration 2 h is too long for this machine")
+    # the longest that fits: 50e6 // 152 = 328,947 samples = 3289 s at 100 Hz, said as a
+    # duration the option reads
+    assert "about 0.109 GB (152 bytes per sample, 720,000 samples of 6 axes)" in err
+    assert "half of the 0.1 GB of memory available; at most 54min fits" in err
+    assert err.count("\n") == 1 and "internal" not in err
+    assert list(tmp_path.iterdir()) == []  # refused before the folder was made
+
+
+@pytest.mark.parametrize(
+    ("duration", "phrase"),
+    [
+        ("1e300", "error: --duration 2.778e+296 h is too long for this machine"),
+        ("1e-300", "error: --duration must be at least 1 s (100 samples at 100 Hz"),
+        ("0.5", "error: --duration must be at least 1 s (100 samples at 100 Hz"),
+    ],
+)
+def test_demo_words_an_unusable_duration_as_the_option(cli, tmp_path, duration, phrase):
+    code, _, err = cli("demo", "--out", tmp_path / "d", "--duration", duration, "-q")
+    assert code == 2 and err.startswith(phrase), err
+    assert "n_samples" not in err and "internal" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_log_checks_the_duration_it_is_given():
+    from imu_model import NoiseTerms
+    from imu_model.exceptions import InputError
+    from imu_model.sim.generators import simulate_log
+
+    terms = {"gyro_x": NoiseTerms(noise_density=1e-3)}
+    for bad, phrase in ((1e-300, "at least one sample period (0.01 s at 100 Hz)"),
+                        (float("nan"), "positive finite"), (-1.0, "positive finite")):  # fmt: skip
+        with pytest.raises(InputError, match=r"^duration_s must be") as exc:
+            simulate_log(terms, sample_rate_hz=100.0, duration_s=bad)
+        assert exc.value.param == "duration_s" and phrase in str(exc.value)
+    # 0.015 s at 100 Hz rounds to 2 samples: the one-sample bound is on the rounded count
+    assert simulate_log(terms, sample_rate_hz=100.0, duration_s=0.015).n_samples == 2

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..defaults import PRESET_NAMES
+from ..exceptions import InputError
 from ..units import customary
 from ._common import add_progress_option, parse_duration, progress_from_args
 
@@ -56,6 +58,78 @@ def register(sub) -> None:
     )
     add_progress_option(p)
     p.set_defaults(func=run)
+
+
+#: Bytes per sample the simulation of one axis holds on top of the log: the flicker
+#: generator's kernel, index and white noise (three columns) and its four FFT arrays of
+#: twice the log's length (eight), and the axis being summed (one).  The largest transient
+#: of the demo: measured, the simulation of a 10 h log (3.6e6 samples, 6 axes) peaks at
+#: 152 bytes per sample above what the process held, 56 of them the log and its time column;
+#: writing, analysing and validating that log add at most 48, 39 and 67 to it.
+SIMULATION_BYTES_PER_SAMPLE = 8 * 12
+
+
+def demo_peak_bytes(n_samples: int, n_axes: int) -> int:
+    """Bytes the demo's pipeline holds at its peak for a simulated log of that size.
+
+    The log (its columns and time) plus the larger of the simulation's transient and
+    the in-memory Allan engine's work on one axis (:mod:`imu_model.allan.footprint`).
+    """
+    from ..allan.footprint import IN_MEMORY_BYTES_PER_SAMPLE
+
+    log = 8 * n_samples * (n_axes + 1)
+    return log + max(SIMULATION_BYTES_PER_SAMPLE, IN_MEMORY_BYTES_PER_SAMPLE) * n_samples
+
+
+def _duration_text(seconds: float) -> str:
+    """A duration in the syntax --duration reads, rounded down (a length that fits)."""
+    if seconds >= 7200:
+        return f"{math.floor(seconds / 3600):d}h"
+    if seconds >= 120:
+        return f"{math.floor(seconds / 60):d}min"
+    return f"{math.floor(seconds):d}s"
+
+
+def check_duration(duration_s: float, preset: Preset) -> int:
+    """The number of samples of a demo of ``duration_s``, or InputError (param ``duration``).
+
+    At least the fewest samples an analysis takes, and a log whose pipeline fits in half
+    the memory available (the Allan engine's own rule), checked before anything is
+    simulated or written: past it the process would be killed by the system
+    (exit 137) with nothing to show.
+    """
+    from .._scratch import memory_available
+    from ..log.sanity import MIN_ANALYSIS_SAMPLES
+
+    rate = preset.sample_rate_hz
+    shortest = MIN_ANALYSIS_SAMPLES / rate
+    n = round(duration_s * rate)
+    if n < MIN_ANALYSIS_SAMPLES:
+        raise InputError(
+            f"duration must be at least {shortest:g} s ({MIN_ANALYSIS_SAMPLES} samples at"
+            f" {rate:g} Hz, the fewest an analysis takes); got {duration_s:g} s",
+            param="duration",
+        )
+    axes = len(preset.axes)
+    need = demo_peak_bytes(n, axes)
+    budget = memory_available() // 2
+    if need > budget:
+        per_sample = demo_peak_bytes(1, axes)
+        longest = (budget // per_sample) / rate
+        fits = (
+            f"at most {_duration_text(longest)} fits"
+            if longest >= shortest
+            else "not even the shortest demo fits"
+        )
+        count = f"{n:,}" if n < 1e15 else f"{n:.3g}"
+        raise InputError(
+            f"duration {duration_s / 3600:.4g} h is too long for this machine: the demo holds"
+            f" about {need / 1e9:.3g} GB ({per_sample} bytes per sample, {count} samples of"
+            f" {axes} axes) and uses at most half of the {2 * budget / 1e9:.3g} GB of memory"
+            f" available; {fits}",
+            param="duration",
+        )
+    return n
 
 
 def _out_dir(arg: str | None) -> Path:
@@ -128,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
         if args.duration is None
         else parse_duration(args.duration, option="--duration")
     )
+    check_duration(duration, preset)
     out = _out_dir(args.out)
     progress = progress_from_args(args)
     t0 = time.perf_counter()

@@ -209,8 +209,25 @@ def simulate_log(
     rng = np.random.default_rng(rng)
     if (n_samples is None) == (duration_s is None):
         raise InputError("give exactly one of n_samples and duration_s")
+    rate = float(sample_rate_hz)
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(
+            f"sample_rate_hz must be positive; got {sample_rate_hz!r}", param="sample_rate_hz"
+        )
     if n_samples is None:
-        n_samples = int(round(float(duration_s) * float(sample_rate_hz)))
+        d = float(duration_s)
+        if not (np.isfinite(d) and d > 0):
+            raise InputError(
+                f"duration_s must be a positive finite number of seconds; got {duration_s!r}",
+                param="duration_s",
+            )
+        n_samples = round(d * rate)
+        if n_samples < 1:  # the duration, not its sample count, is what the caller gave
+            raise InputError(
+                f"duration_s must be at least one sample period ({1.0 / rate:g} s at"
+                f" {rate:g} Hz); got {duration_s!r}",
+                param="duration_s",
+            )
     n = _check_n(n_samples)
     if not terms:
         raise InputError("terms must name at least one axis")
