@@ -103,3 +103,24 @@ def test_simulate_log_checks_the_duration_it_is_given():
         assert exc.value.param == "duration_s" and phrase in str(exc.value)
     # 0.015 s at 100 Hz rounds to 2 samples: the one-sample bound is on the rounded count
     assert simulate_log(terms, sample_rate_hz=100.0, duration_s=0.015).n_samples == 2
+
+
+def test_a_negative_seed_is_refused_where_the_generator_is_made(cli, tmp_path):
+    from imu_model import NoiseTerms
+    from imu_model._random import as_generator
+    from imu_model.exceptions import InputError
+    from imu_model.sim.generators import simulate_log
+
+    code, _, err = cli("demo", "--out", tmp_path / "d", "--seed", "-1", "--duration", "300")
+    assert code == 2 and err == "error: --seed must be a non-negative integer seed; got -1\n"
+    assert list(tmp_path.iterdir()) == []
+    terms = {"gyro_x": NoiseTerms(noise_density=1e-3)}
+    for bad in (-1, np.int64(-5), [3, -1], 1.5, "7", True):
+        with pytest.raises(InputError, match=r"^rng must be a non-negative integer seed") as exc:
+            simulate_log(terms, sample_rate_hz=100.0, n_samples=10, rng=bad)
+        assert exc.value.param == "rng"
+    # what numpy takes is taken unchanged: the same seed gives the same stream
+    g = np.random.default_rng(4)
+    assert as_generator(g) is g
+    for seed in (0, 2**64, [1, 2]):
+        assert as_generator(seed).random() == np.random.default_rng(seed).random()

@@ -103,6 +103,7 @@ PARAM_FLAGS = {
     "spec": "--inflate",
     "reason": "--inflate-reason",
     "convention": "--density-convention",
+    "rng": "--seed",
 }
 
 

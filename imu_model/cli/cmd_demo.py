@@ -183,6 +183,7 @@ def truth_table(preset: Preset, coefficients, file=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._random import as_generator
     from ..export.formats import FORMATS, export_text
     from ..io.atomic import write_text
     from ..io.documents import write_analysis, write_coefficients, write_json
@@ -203,6 +204,8 @@ def run(args: argparse.Namespace) -> int:
         else parse_duration(args.duration, option="--duration")
     )
     check_duration(duration, preset)
+    # the seed is checked where every stochastic function turns it into a generator
+    rng = as_generator(seed)
     out = _out_dir(args.out)
     progress = progress_from_args(args)
     t0 = time.perf_counter()
@@ -214,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
         preset.axes,
         sample_rate_hz=preset.sample_rate_hz,
         duration_s=duration,
-        rng=seed,
+        rng=rng,
         with_time=True,
         source=f"preset {preset.name} (seed {seed})",
     )

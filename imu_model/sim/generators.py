@@ -33,6 +33,7 @@ import numpy as np
 import scipy.fft
 import scipy.signal
 
+from .._random import as_generator
 from ..exceptions import InputError
 from ..log.imu_log import ImuLog
 from ..theory.terms import NoiseTerms
@@ -65,7 +66,7 @@ def _check_tau0(tau0: float) -> float:
 
 def white_angle_noise(q: float, n_samples: int, tau0: float, *, rng=None) -> np.ndarray:
     """Rate samples whose integral carries white angle noise of std ``q`` (IEEE 952 Q)."""
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n, tau0 = _check_n(n_samples), _check_tau0(tau0)
     e = rng.standard_normal(n + 1) * q
     return np.diff(e) / tau0
@@ -73,7 +74,7 @@ def white_angle_noise(q: float, n_samples: int, tau0: float, *, rng=None) -> np.
 
 def white_rate_noise(n_density: float, n_samples: int, tau0: float, *, rng=None) -> np.ndarray:
     """tau0-averaged white rate noise of two-sided density ``n_density`` (IEEE 952 N)."""
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n, tau0 = _check_n(n_samples), _check_tau0(tau0)
     return rng.standard_normal(n) * (n_density / np.sqrt(tau0))
 
@@ -88,7 +89,7 @@ def flicker_rate_noise(b: float, n_samples: int, tau0: float, *, rng=None) -> np
     so the AVAR floor is ``2 ln2 / pi b^2 = 0.4413 b^2`` (flat within 1 % for
     m >= 5; ``tests/test_simulate.py`` checks it).
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n, _ = _check_n(n_samples), _check_tau0(tau0)
     k = np.arange(1, n, dtype=np.float64)
     h = np.empty(n)
@@ -108,7 +109,7 @@ def random_walk_rate(k: float, n_samples: int, tau0: float, *, rng=None) -> np.n
     variance ``k^2 tau0 / 12``; this makes AVAR = K^2 tau / 3 exact for all m
     (docs/theory.md §3.1), where point samples would add ``K^2 tau0^2/(6 tau)``.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n, tau0 = _check_n(n_samples), _check_tau0(tau0)
     step = k * np.sqrt(tau0)
     xi = rng.standard_normal(n)
@@ -139,7 +140,7 @@ def gauss_markov_rate(
     The samples are I_k / tau0, so the continuous AVAR of docs/theory.md §3.1 holds
     at every m (point samples would add the RRW-like 1/(2m^2) at tau << tc).
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n, tau0 = _check_n(n_samples), _check_tau0(tau0)
     if not (tc > 0):
         raise InputError(f"tc must be positive; got {tc!r}")
@@ -168,7 +169,7 @@ def simulate_rate(
     terms: NoiseTerms, n_samples: int, sample_rate_hz: float, *, rng=None
 ) -> np.ndarray:
     """Rate samples of one axis with the given noise terms (sum of the generators above)."""
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     n = _check_n(n_samples)
     if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise InputError(f"sample_rate_hz must be positive; got {sample_rate_hz!r}")
@@ -206,7 +207,7 @@ def simulate_log(
     Give either ``n_samples`` or ``duration_s``.  Axes are drawn in the order
     of ``terms`` from one generator, so a seed fixes the whole log.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     if (n_samples is None) == (duration_s is None):
         raise InputError("give exactly one of n_samples and duration_s")
     rate = float(sample_rate_hz)
