@@ -124,3 +124,13 @@ def test_a_negative_seed_is_refused_where_the_generator_is_made(cli, tmp_path):
     assert as_generator(g) is g
     for seed in (0, 2**64, [1, 2]):
         assert as_generator(seed).random() == np.random.default_rng(seed).random()
+
+
+def test_demo_out_that_is_a_file_is_refused(cli, tmp_path):
+    f = tmp_path / "l2000.csv"
+    f.write_text("t,gyro_x\n")
+    code, _, err = cli("demo", "--out", f, "--duration", "300", "-q")
+    assert code == 2 and "--out" in err and "is a file, not a folder" in err, err
+    code, _, err = cli("demo", "--out", f / "x", "--duration", "300", "-q")
+    assert code == 2 and f"{str(f)!r} is a file, not a folder" in err, err
+    assert f.read_text() == "t,gyro_x\n" and sorted(tmp_path.iterdir()) == [f]

@@ -135,7 +135,21 @@ def check_duration(duration_s: float, preset: Preset) -> int:
 def _out_dir(arg: str | None) -> Path:
     if arg:
         d = Path(arg)
-        d.mkdir(parents=True, exist_ok=True)
+        if d.exists() and not d.is_dir():
+            raise InputError(
+                f"out {arg!r} is a file, not a folder; give a new or existing folder", param="out"
+            )
+        p = d.parent
+        while not p.exists():
+            p = p.parent
+        if not p.is_dir():
+            raise InputError(f"out {arg!r}: {str(p)!r} is a file, not a folder", param="out")
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(
+                f"out {arg!r}: the folder cannot be created ({exc.strerror or exc})", param="out"
+            ) from None
         return d
     base = Path(f"imu-model-demo-{time.strftime('%Y%m%d-%H%M%S')}")
     d, k = base, 1
