@@ -134,3 +134,44 @@ def test_demo_out_that_is_a_file_is_refused(cli, tmp_path):
     code, _, err = cli("demo", "--out", f / "x", "--duration", "300", "-q")
     assert code == 2 and f"{str(f)!r} is a file, not a folder" in err, err
     assert f.read_text() == "t,gyro_x\n" and sorted(tmp_path.iterdir()) == [f]
+
+
+def test_a_demo_that_fails_midway_leaves_no_folder(cli, tmp_path, monkeypatch):
+    import imu_model.pipeline
+    from imu_model.exceptions import InsufficientDataError
+
+    def refuse(*args, **kwargs):  # a step after the log is written refuses
+        raise InsufficientDataError("refused for the test")
+
+    monkeypatch.setattr(imu_model.pipeline, "generate_model", refuse)
+    out = tmp_path / "new" / "demo"
+    code, _, err = cli("demo", "--out", out, "--duration", "2", "-q")
+    assert (code, err) == (2, "error: refused for the test\n")
+    # neither the staged folder (which held log.npz) nor the parent made for it is left
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "kept").mkdir()
+    code, _, _ = cli("demo", "--out", tmp_path / "kept", "--duration", "2", "-q")
+    assert code == 2 and list(tmp_path.iterdir()) == [tmp_path / "kept"]
+    assert list((tmp_path / "kept").iterdir()) == []
+
+
+@pytest.mark.slow
+def test_a_short_demo_completes_without_the_exports_that_need_a_random_walk(cli, tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    (out / "kalibr_imu.yaml").write_text("from an earlier run\n")  # would contradict the model
+    (out / "mine.txt").write_text("kept\n")
+    code, stdout, err = cli("demo", "--out", out, "--duration", "60", "-q")
+    assert code == 0, err
+    assert "not written: kalibr_imu.yaml, openvins_imu.yaml, vins_imu.yaml: the gyro axes have" in (
+        stdout
+    )
+    names = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert names == sorted(
+        ["log.npz", "analysis.json", "adev.png", "coefficients.yaml", "noise.yaml",
+         "validation.json", "imu_params.m", "noise.json", "mine.txt"]
+        + [f"report/{n}" for n in ("report.md", "validation.png", "adev_gyro.png",
+                                   "mdev_gyro.png", "adev_accel.png", "mdev_accel.png")]
+    )  # fmt: skip
+    assert [p.name for p in tmp_path.iterdir()] == ["d"]  # no staging folder left
+    assert stdout.rstrip().endswith("imu_params.m, noise.json")

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import itertools
 import math
+import os
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..defaults import EXPORT_FORMATS as FORMATS
 from ..defaults import PRESET_NAMES
 from ..exceptions import InputError
 from ..units import customary
@@ -132,31 +137,90 @@ def check_duration(duration_s: float, preset: Preset) -> int:
     return n
 
 
-def _out_dir(arg: str | None) -> Path:
-    if arg:
-        d = Path(arg)
-        if d.exists() and not d.is_dir():
+class _Staging:
+    """The demo's folder, built under a hidden name beside it and put in place at the end.
+
+    Every output is written into the staging folder; :meth:`publish` moves it to the
+    folder the user named (a rename when that does not exist or is empty, else file by
+    file, replacing the demo's own files of an earlier run).  On any failure, Ctrl-C
+    included, the staging folder and the parent folders created for it are removed: the
+    demo's folder is complete or not created.
+    """
+
+    def __init__(self, target: Path) -> None:
+        self.target = target
+        if target.exists() and not target.is_dir():
             raise InputError(
-                f"out {arg!r} is a file, not a folder; give a new or existing folder", param="out"
+                f"out {str(target)!r} is a file, not a folder; give a new or existing folder",
+                param="out",
             )
-        p = d.parent
+        parent = target.parent
+        self._created: list[Path] = []  # parent folders made here, deepest first
+        p = parent
         while not p.exists():
+            self._created.insert(0, p)
             p = p.parent
         if not p.is_dir():
-            raise InputError(f"out {arg!r}: {str(p)!r} is a file, not a folder", param="out")
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
             raise InputError(
-                f"out {arg!r}: the folder cannot be created ({exc.strerror or exc})", param="out"
+                f"out {str(target)!r}: {str(p)!r} is a file, not a folder", param="out"
+            )
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self.path = self._make(parent / f".{target.name}.partial-{os.getpid()}")
+        except OSError as exc:
+            self._remove_parents()
+            raise InputError(
+                f"out {str(target)!r}: the folder cannot be created ({exc.strerror or exc})",
+                param="out",
             ) from None
-        return d
+
+    @staticmethod
+    def _make(base: Path) -> Path:
+        # mkdir, not tempfile.mkdtemp: the folder keeps the user's umask (mkdtemp's is 0700)
+        # once it is renamed into place
+        for k in itertools.count():
+            p = base.with_name(f"{base.name}-{k}") if k else base
+            try:
+                p.mkdir()
+                return p
+            except FileExistsError:
+                continue
+        raise AssertionError("unreachable")
+
+    def _remove_parents(self) -> None:
+        for p in reversed(self._created):
+            with contextlib.suppress(OSError):
+                p.rmdir()  # only when still empty
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+        self._remove_parents()
+
+    def publish(self, stale: list[str]) -> None:
+        """Move the outputs into place; ``stale``: names of the demo's outputs this run did
+        not write, removed from an existing folder so that none contradicts the model."""
+        t = self.target
+        if not t.exists() or (t.is_dir() and not any(t.iterdir())):
+            os.replace(self.path, t)  # one rename: the folder appears complete
+            return
+        for src in sorted(self.path.rglob("*")):
+            dst = t / src.relative_to(self.path)
+            if src.is_dir():
+                dst.mkdir(exist_ok=True)
+            else:
+                os.replace(src, dst)
+        for name in stale:
+            with contextlib.suppress(FileNotFoundError):
+                (t / name).unlink()
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _new_out_dir() -> Path:
     base = Path(f"imu-model-demo-{time.strftime('%Y%m%d-%H%M%S')}")
     d, k = base, 1
     while d.exists():
         k += 1
         d = Path(f"{base}-{k}")
-    d.mkdir()
     return d
 
 
@@ -198,17 +262,7 @@ def truth_table(preset: Preset, coefficients, file=None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._random import as_generator
-    from ..export.formats import FORMATS, export_text
-    from ..io.atomic import write_text
-    from ..io.documents import write_analysis, write_coefficients, write_json
-    from ..io.logs import write_log
-    from ..io.noise_yaml import write_noise_model
-    from ..pipeline import generate_model
-    from ..report.markdown import write_report
-    from ..report.plots import plot_allan
-    from ..sim.generators import simulate_log
     from ..sim.presets import get_preset
-    from ..validate.check import DEFAULT_SEED, validate_model
 
     preset = get_preset(args.preset)
     seed = preset.seed if args.seed is None else args.seed
@@ -220,7 +274,30 @@ def run(args: argparse.Namespace) -> int:
     check_duration(duration, preset)
     # the seed is checked where every stochastic function turns it into a generator
     rng = as_generator(seed)
-    out = _out_dir(args.out)
+    staging = _Staging(Path(args.out) if args.out else _new_out_dir())
+    try:
+        shown = _pipeline(args, preset, seed, rng, duration, staging.path, staging.target)
+        staging.publish(stale=[_EXT[f] for f in FORMATS if _EXT[f] not in shown])
+    except BaseException:
+        staging.discard()
+        raise
+    print("  " + ", ".join(shown))
+    return 0
+
+
+def _pipeline(args, preset, seed, rng, duration, out: Path, target: Path) -> list[str]:
+    """Every step of the demo, its outputs written into ``out``; returns their names."""
+    from ..export.formats import export_text
+    from ..io.atomic import write_text
+    from ..io.documents import write_analysis, write_coefficients, write_json
+    from ..io.logs import write_log
+    from ..io.noise_yaml import write_noise_model
+    from ..pipeline import generate_model
+    from ..report.markdown import write_report
+    from ..report.plots import plot_allan
+    from ..sim.generators import simulate_log
+    from ..validate.check import DEFAULT_SEED, validate_model
+
     progress = progress_from_args(args)
     t0 = time.perf_counter()
     print(
@@ -258,13 +335,25 @@ def run(args: argparse.Namespace) -> int:
     written = write_report(
         out / "report", model=result.model, curves=result.curves, validation=validation
     )
+    # an export whose reader needs what this model has not (Kalibr, OpenVINS and VINS need a
+    # bias random walk, which a log of minutes cannot show) is left out and said why: the
+    # demo shows the pipeline on the log it was given, and the model is still complete
+    skipped: dict[str, str] = {}
     for fmt in FORMATS:
-        write_text(out / _EXT[fmt], export_text(result.model, fmt))
+        try:
+            text = export_text(result.model, fmt)
+        except InputError as exc:
+            skipped[fmt] = str(exc)
+            continue
+        write_text(out / _EXT[fmt], text)
     truth_table(preset, result.coefficients)
     print()
     for line in validation.summary_lines():
         print(line)
-    print(f"\nfinished in {time.perf_counter() - t0:.0f} s; outputs in {out}/:")
+    for reason in dict.fromkeys(skipped.values()):
+        names = ", ".join(_EXT[f] for f, r in skipped.items() if r == reason)
+        print(f"\nnot written: {names}: {reason}")
+    print(f"\nfinished in {time.perf_counter() - t0:.0f} s; outputs in {target}/:")
     names = [
         "log.npz",
         "analysis.json",
@@ -273,6 +362,8 @@ def run(args: argparse.Namespace) -> int:
         "noise.yaml",
         "validation.json",
     ]
-    names += [f"report/{p.name}" for p in written] + [_EXT[f] for f in FORMATS]
-    print("  " + ", ".join(names))
-    return 0
+    return (
+        names
+        + [f"report/{p.name}" for p in written]
+        + [_EXT[f] for f in FORMATS if f not in skipped]
+    )
