@@ -262,6 +262,9 @@ def test_white_noise_intervals_cover_and_the_run_test_holds_its_false_alarm_rate
 
 def test_run_alpha_is_sidak_over_the_runs():
     assert run_alpha(0.01, 3) == pytest.approx(1 - 0.99 ** (1 / 3))
+    # where 1 - (1 - alpha)^(1/n) cancels to 0: alpha / n to first order, exactly here
+    assert 1 - (1 - 1e-17) ** (1 / 3) == 0.0
+    assert run_alpha(1e-17, 3) == pytest.approx(1e-17 / 3, rel=1e-15)
     assert 1 - (1 - run_alpha(0.05, 4)) ** 4 == pytest.approx(0.05)
 
 
@@ -292,6 +295,15 @@ def test_read_inputs_records_every_run(files):
         assert r["sha256"] == hashlib.sha256(p.read_bytes()).hexdigest()
         assert r["samples"] == N_RUN and r["duration_s"] == 1200.0
     assert len(src.runs) == 3
+
+
+def test_a_run_given_twice_is_refused(files, tmp_path):
+    # the same bytes twice (the same path, or a copy) would count one run as two independent
+    copy = tmp_path / "copy.csv"
+    copy.write_bytes(files["runs"][0].read_bytes())
+    for pair in ([files["runs"][0], files["runs"][0]], [files["runs"][0], copy]):
+        with pytest.raises(InputError, match=r"\(run 2\) holds the same bytes as run1.csv"):
+            read_inputs(pair, accept=("log",))
 
 
 def test_analyze_several_runs_writes_each_in_the_input_block(cli, files, tmp_path):
