@@ -586,7 +586,7 @@ def _noise_yaml(path: Path) -> Path:
             ["--runs", "5"],
             "--runs must be an integer >= 20 (the null distribution needs them); got 5",
         ),
-        (["--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+        (["--seed", "-1"], "--seed must be a non-negative integer seed; got -1"),
     ],
 )
 def test_cli_refuses_validation_options_once_before_any_unit(cli, tmp_path, option, words):

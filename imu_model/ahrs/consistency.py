@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray
+from .._random import as_generator
 from ..exceptions import InputError
 from ..progress import ProgressCallback
 from ..sim.discrete import simulate_model_states
@@ -306,7 +307,7 @@ def consistency_monte_carlo(
     measurement (if used) the true heading plus white noise.  With a
     consistent filter, ``R * ANEES(t) ~ chi2(R n)`` at each time.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     profile = profile or TruthProfile.static()
     runs = check_int("runs", runs, 2)
     every = check_int("update_every", update_every)

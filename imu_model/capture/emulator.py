@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
+from .._random import as_generator
 from ..exceptions import ConfigError, InputError
 from ..identify.coefficients import AxisCoefficients
 from ..names import AXES
@@ -182,7 +183,7 @@ class StreamingNoise:
                 f"sample_rate_hz must be a positive number of Hz; got {sample_rate_hz!r}",
                 param="sample_rate_hz",
             )
-        rng = np.random.default_rng(rng)
+        rng = as_generator(rng)
         self.sample_rate_hz = float(sample_rate_hz)
         self.axes = {a: _Axis(t, 1.0 / self.sample_rate_hz, rng) for a, t in terms.items()}
 
@@ -272,7 +273,7 @@ class Emulator:
             )
         self.protocol = protocol
         self.rate = float(sample_rate_hz)
-        self.noise = StreamingNoise(terms, self.rate, rng=np.random.default_rng(seed))
+        self.noise = StreamingNoise(terms, self.rate, rng=as_generator(seed, param="seed"))
         self.rng = np.random.default_rng(None if seed is None else seed + 1)
         self.checksum = checksum
         self.corrupt = float(corrupt)

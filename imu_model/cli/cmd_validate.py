@@ -144,8 +144,9 @@ def _load_model(path: str):
 def run(args: argparse.Namespace) -> int:
     # an unexpected failure goes to the CLI's one catch point (exit 3, never 1: a crash must
     # not read as "the log does not match the model")
-    if args.seed is not None and args.seed < 0:
-        raise InputError(f"seed must be a non-negative integer; got {args.seed}", param="seed")
+    from .._random import as_generator
+
+    as_generator(args.seed, param="seed")  # before any work
     return _run(args)
 
 

@@ -264,19 +264,11 @@ def assemble(
 def _check_validation_options(runs: Any, seed: Any) -> None:
     """The options of the validation against ``against``, refused before any unit runs (each
     unit would fail alike), with the validation's limit and wording."""
-    import numpy as np
-
+    from .._random import as_generator
     from ..validate.check import check_runs
 
     check_runs(runs, param="validation_runs")
-    try:
-        # the simulations' generator is numpy's: what it refuses as a seed, the validation would
-        np.random.default_rng(seed)
-    except (TypeError, ValueError):
-        raise InputError(
-            f"validation_seed must be a non-negative integer; got {seed!r}",
-            param="validation_seed",
-        ) from None
+    as_generator(seed, param="validation_seed")
 
 
 def _check_against(reference: Any) -> None:

@@ -47,6 +47,7 @@ import numpy as np
 
 from .._arrays import FloatArray
 from .._jit import njit
+from .._random import as_generator
 from ..exceptions import InputError
 from ..names import check_estimator
 from ..theory.discrete import discrete_avar
@@ -516,7 +517,7 @@ def iter_model_runs(
     _, ms = _check_models(models)
     n = _check_count("n_samples", n_samples)
     runs = _check_count("n_runs", n_runs)
-    children = np.random.default_rng(rng).spawn(runs)
+    children = as_generator(rng).spawn(runs)
     for child in children:
         out = np.empty((n, len(ms)))
         _draw_run(child, ms, n, out)
@@ -589,7 +590,7 @@ def simulate_model_states(
     every = _check_count("record_every", record_every)
     if n % every:
         raise InputError(f"n_samples ({n}) must be a multiple of record_every ({every})")
-    gen = np.random.default_rng(rng)
+    gen = as_generator(rng)
     rates = np.empty((n, len(ms)))
     states: dict[str, np.ndarray] = {}
     for a, (name, m) in enumerate(zip(axes, ms, strict=True)):

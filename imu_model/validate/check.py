@@ -80,6 +80,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import __version__, defaults
+from .._random import as_generator
 from .._threads import workers
 from ..allan.estimators import allan_variances, averaging_factors, m_limit
 from ..exceptions import InputError, InsufficientDataError
@@ -469,7 +470,7 @@ def validate_log(
     if not specs:
         raise InputError("the model has no axes to validate")
     seed = int(rng) if isinstance(rng, (int, np.integer)) else None
-    gen = np.random.default_rng(rng)
+    gen = as_generator(rng)
     axes = [a for a in log.axes if a in specs]
     # the axes compared share the log's one time base (a model whose triads have their own
     # steps is validated one triad's log at a time)

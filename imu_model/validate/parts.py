@@ -18,6 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .._random import as_generator
 from ..exceptions import InputError
 from ..log.imu_log import ImuLog
 from ..names import sensor_of
@@ -71,7 +72,7 @@ def validate_model_logs(
         parts.append((sensor, log, part_specs))
     n_total = sum(len([a for a in log.axes if a in sp]) for _, log, sp in parts)
     seed = int(rng) if isinstance(rng, (int, np.integer)) else None
-    children = np.random.default_rng(rng).spawn(len(parts))
+    children = as_generator(rng).spawn(len(parts))
     reports = []
     for (_, log, sp), child in zip(parts, children, strict=True):
         k = len([a for a in log.axes if a in sp])
