@@ -383,3 +383,71 @@ def test_generate_report_validates_the_model_against_its_log(cli, tmp_path):
         and "shorter than the log's sample period 0.01 s" in err
         and "Traceback" not in err
     )
+
+
+_ARW = ["--gyro-arw", "0.2 deg/sqrt(h)"]
+
+
+@pytest.mark.parametrize(
+    "args, flag, bounds",
+    [
+        (["--gyro-arw", "1e300 deg/sqrt(h)"], "--gyro-arw", "and 1e+74 rad/s/sqrt(Hz)"),
+        (["--gyro-arw", "1e-300 deg/sqrt(h)"], "--gyro-arw", "between 1e-74 rad/s/sqrt(Hz)"),
+        (
+            ["--gyro-noise-density", "1e300 deg/s/sqrt(Hz)", "--density-convention", "two-sided"],
+            "--gyro-noise-density",
+            "and 1e+74 rad/s/sqrt(Hz)",
+        ),
+        (
+            [*_ARW, "--gyro-bias-instability", "1e300 deg/h", "--gyro-bias-tau", "100 s"],
+            "--gyro-bias-instability",
+            "and 9.13e+74 rad/s",
+        ),
+        (
+            [*_ARW, "--gyro-gm-sigma", "1e300 deg/h", "--gyro-gm-tc", "300 s"],
+            "--gyro-gm-sigma",
+            "and 9.13e+74 rad/s",
+        ),
+        ([*_ARW, "--gyro-rrw", "1e300 deg/h/sqrt(h)"], "--gyro-rrw", "and 5.48e+71"),
+        ([*_ARW, "--gyro-resolution", "1e300 deg/s"], "--gyro-resolution", "at most 3.46e+75"),
+        ([*_ARW, "--gyro-rate-ramp", "1e300 deg/h^2"], "--gyro-rate-ramp", "at most 1.41e+68"),
+        (["--accel-vrw", "1e300 ug/sqrt(Hz)"], "--accel-vrw", "and 1e+74 m/s^2/sqrt(Hz)"),
+        (["--accel-vrw", "60 ug/sqrt(Hz)", "--accel-rrw", "1e300 ug/sqrt(s)"], "--accel-rrw", ""),
+    ],
+)
+def test_from_datasheet_figure_out_of_float_range(cli, tmp_path, args, flag, bounds):
+    # Each figure's variances at 100 Hz (Rd = N^2/dt, K^2 dt^3/3, sigma^2, R^2 tau^2/2 ...)
+    # must stay within 1e-150..1e150; beyond, the square overflowed (OverflowError, exit 3)
+    # or underflowed to 0 (a nan curve ratio).  1e150/100 Hz = N^2 -> N <= 1e74.
+    out = tmp_path / "n.yaml"
+    code, _, err = cli("from-datasheet", "--rate", "100", "-o", out, *args)
+    line = _one_error_line(err)
+    assert code == 2 and line.startswith(f"error: {flag} = ") and bounds in line
+    assert "out of the range a noise model can hold" in line and not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        (["--rate", "1e-300"], "--rate must be at least 1e-07 Hz"),
+        (["--rate", "1e300"], "--rate must be at most 1e+07 Hz"),
+        (["--rate", "100", "--dt", "1e300"], "--dt must be at most 1e+07 s"),
+    ],
+)
+def test_from_datasheet_rate_and_step_bounds(cli, tmp_path, args, msg):
+    # a period or step beyond 1e7 s gave nan in the Van Loan matrices ("refusing to write ...
+    # Qd[5][5] ... nan"); a rate above 1e7 Hz wrote a model export and validate refuse
+    out = tmp_path / "n.yaml"
+    code, _, err = cli("from-datasheet", "-o", out, *args, *_ARW, "--gyro-rrw", "15 deg/h/sqrt(h)")
+    assert code == 2 and _one_error_line(err).startswith(f"error: {msg}") and not out.exists()
+
+
+def test_from_datasheet_bounds_are_usable(cli, tmp_path):
+    # the extremes accepted give models the reader loads with finite matrices
+    rrw = ["--gyro-rrw", "15 deg/h/sqrt(h)"]
+    for rate, extra in (("1e7", rrw), ("1e-7", ["--dt", "1e7"])):
+        out = tmp_path / f"n{rate}.yaml"
+        code, _, err = cli("from-datasheet", "--rate", rate, "-o", out, *_ARW, *extra)
+        assert code == 0, err
+        d = load_model(out).discretize(load_model(out).dt, sensor="gyro")
+        assert all(math.isfinite(x) for x in d.Qd.ravel())

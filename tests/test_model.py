@@ -773,6 +773,29 @@ def test_datasheet_coefficients_one_sided_and_resolution():
         datasheet_coefficients([fig], sample_rate_hz=100)
 
 
+def test_datasheet_coefficients_representable_range():
+    # Each figure's variances must stay within 1e-150..1e150 (SI): N^2/tau0 at 100 Hz gives
+    # N <= sqrt(1e150/100) = 1e74; at dt = 1e4 s, Q_angle = K^2 dt^3/3 gives
+    # K <= sqrt(3e150/1e12) = 1.73e69.  The error names <sensor>_<field>.
+    fig = DatasheetFigures(sensor="gyro", noise_density=1e74)
+    assert datasheet_coefficients([fig], sample_rate_hz=100.0).axes["gyro_x"].noise_density
+    with pytest.raises(InputError, match=r"and 1e\+74 rad/s/sqrt\(Hz\)") as exc:
+        datasheet_coefficients(
+            [DatasheetFigures(sensor="gyro", noise_density=1.01e74)], sample_rate_hz=100.0
+        )
+    assert exc.value.param == "gyro_noise_density"
+    rw = DatasheetFigures(sensor="accel", noise_density=1e-3, bias_random_walk=2e69)
+    with pytest.raises(InputError, match=r"and 1.73e\+69") as exc:
+        datasheet_coefficients([rw], sample_rate_hz=100.0, dt=1e4)
+    assert exc.value.param == "accel_bias_random_walk"
+    with pytest.raises(InputError, match="at least 1e-07 Hz") as exc:
+        datasheet_coefficients([fig], sample_rate_hz=1e-8)
+    assert exc.value.param == "sample_rate_hz"
+    with pytest.raises(InputError, match="at most 1e\\+07 s") as exc:
+        datasheet_coefficients([fig], sample_rate_hz=1.0, dt=2e7)
+    assert exc.value.param == "dt"
+
+
 def test_a_random_walk_just_short_of_significance_is_named_in_the_notes():
     # the model has no RW state then; a filter would believe the bias bounded, so the user is told.
     # The model reads the typed significance the fit recorded, not the sentence beside it.

@@ -99,6 +99,18 @@ _FIGURES = (
 _FIELDS = {"bias-tau": "bias_tau", "gm-sigma": "gm_sigma", "gm-tc": "gm_tc"}
 
 
+def _field_options(figures) -> dict[str, str]:
+    """{library parameter ``<sensor>_<field>``: the option the figure was given with}."""
+    names: dict[str, str] = {}
+    for fig in figures:
+        for suffix, quantity, *_ in _FIGURES:
+            names[f"{fig.sensor}_{_FIELDS.get(suffix, quantity)}"] = f"--{fig.sensor}-{suffix}"
+        walk = f"--{fig.sensor}-{'arw' if fig.sensor == 'gyro' else 'vrw'}"
+        if walk in fig.given:  # N given as the random walk, not as a noise density
+            names[f"{fig.sensor}_noise_density"] = walk
+    return names
+
+
 def _figure_help(text: str, example: str, sensor: str) -> str:
     what = "rate" if sensor == "gyro" else "acceleration"
     return f"{text.format(what=what, sensor=sensor)} {example}"
@@ -206,13 +218,14 @@ def _figures(args: argparse.Namespace, sensor: str):
 
 def run(args: argparse.Namespace) -> int:
     from ..identify.datasheet import datasheet_coefficients
+    from ..io.log_format import check_rate
     from ..io.noise_yaml import write_noise_model
     from ..model.build import build_model
     from .cmd_generate import print_summary
 
     out = output_path(args.output, what="noise model")
-    if not (args.rate and args.rate > 0):
-        raise InputError(f"--rate must be a positive number of Hz; got {args.rate!r}")
+    # the rate cap every reader applies (export and validate refuse a noise.yaml above it)
+    check_rate(args.rate, "sample_rate_hz")
     opts = model_options_from_args(args)
     figures = [f for f in (_figures(args, "gyro"), _figures(args, "accel")) if f is not None]
     if not figures:
@@ -220,7 +233,13 @@ def run(args: argparse.Namespace) -> int:
             "no datasheet figures given; give at least --gyro-arw or --accel-vrw, each with its"
             " unit"
         )
-    coefficients = datasheet_coefficients(figures, sample_rate_hz=args.rate)
+    try:
+        coefficients = datasheet_coefficients(figures, sample_rate_hz=args.rate, dt=args.dt)
+    except InputError as exc:
+        names = _field_options(figures)
+        if exc.param not in names:
+            raise
+        raise InputError(exc.worded_for(names)) from None
     prov = base_provenance(args, ())
     prov["input"] = {
         "kind": "datasheet",

@@ -32,7 +32,7 @@ from fractions import Fraction
 
 from ..exceptions import InputError
 from ..names import ACCEL_AXES, GYRO_AXES, term_unit
-from ..units import DEG, G0
+from ..units import DEG, G0, customary
 from .coefficients import AxisCoefficients, Estimate, GaussMarkovEstimate, NoiseCoefficients
 
 __all__ = [
@@ -41,6 +41,8 @@ __all__ = [
     "datasheet_coefficients",
     "QUANTITIES",
     "DENSITY_CONVENTIONS",
+    "MAX_STEP_S",
+    "VARIANCE_RANGE",
 ]
 
 Dim = tuple[Fraction, Fraction, Fraction]  # exponents of (angle, length, time)
@@ -371,6 +373,76 @@ def density_to_two_sided(nd: float, convention: str) -> float:
     )
 
 
+#: Longest sample period or filter step of a datasheet model (10^7 s, 116 days): the longest
+#: averaging time the model's curve minimum is sought over without a measured tau range
+#: (model.flicker.MINIMUM_SEARCH_LONGEST_S), so rates go down to 1e-7 Hz, mirroring the cap
+#: of 1e7 Hz.
+MAX_STEP_S = 1e7
+#: Range of the variances a figure may contribute (SI, squared): its discrete variances at the
+#: sample period and the filter step, and its Allan variance out to MAX_STEP_S.  float64 holds
+#: 1e-308 to 1e308; the square root of that span leaves the room that products of variances
+#: and steps (the Van Loan exponential, the Allan sums of a simulation) take without over- or
+#: underflowing.  Real IMUs give 1e-25 to 1e-2.
+VARIANCE_RANGE = (1e-150, 1e150)
+
+#: Figure field -> noise term whose SI unit it has.
+_FIELD_TERM = {
+    "noise_density": "noise_density",
+    "resolution": "bias_instability",
+    "bias_instability": "bias_instability",
+    "gm_sigma": "bias_instability",
+    "bias_random_walk": "bias_random_walk",
+    "rate_ramp": "rate_ramp",
+}
+
+
+def _variance_factors(name: str, tau0: float, dt: float) -> tuple[float, float]:
+    """(smallest, largest) factor f over the model's numbers such that the variance that
+    figure ``name`` (value v) contributes is v^2 f (docs/theory.md §6.2-6.5, §3.1)."""
+    t = MAX_STEP_S
+    if name == "noise_density":  # Rd = N^2/dt <= N^2/tau0; Q_angle = N^2 dt
+        return min(1.0 / dt, dt), max(1.0 / tau0, dt)
+    if name == "resolution":  # adds LSB^2 tau0/12 to N^2 (however small: no lower bound)
+        return math.inf, max(1.0 / tau0, dt) * tau0 / 12.0
+    if name == "bias_random_walk":  # Q_bias = K^2 dt, Q_angle K^2 dt^3/3, AVAR K^2 tau/3
+        return min(dt, dt**3 / 3.0), max(dt, dt**3 / 3.0, t / 3.0)
+    if name == "rate_ramp":  # AVAR R^2 tau^2/2; deterministic, so however small
+        return math.inf, t**2 / 2.0
+    # a GM state (B by the rule sigma = 1.076 B): sigma^2, angle q below sigma^2 dt^2
+    return 1.0, max(1.0, dt**2) * 1.2
+
+
+def _check_range(fig: DatasheetFigures, name: str, tau0: float, dt: float) -> None:
+    v = getattr(fig, name)
+    if v is None:
+        return
+    lo_f, hi_f = _variance_factors(name, tau0, dt)
+    lo, hi = VARIANCE_RANGE
+    v_min, v_max = math.sqrt(lo / lo_f), math.sqrt(hi / hi_f)
+    if v_min <= v <= v_max:
+        return
+    axis = f"{fig.sensor}_x"
+    term = _FIELD_TERM[name]
+    unit = term_unit(axis, term)
+
+    def show(x: float) -> str:
+        if name == "resolution":  # a rate LSB, not a bias: no customary bias unit
+            return f"{x:.3g} {unit}"
+        label, factor = customary(axis, term)
+        return f"{x:.3g} {unit} ({x * factor:.3g} {label})"
+
+    param = f"{fig.sensor}_{name}"
+    bounds = f"between {show(v_min)} and {show(v_max)}" if v_min > 0 else f"at most {show(v_max)}"
+    lo_s, hi_s = (f"{x:.0e}".replace("e+", "e") for x in VARIANCE_RANGE)
+    raise InputError(
+        f"{param} = {show(v)} is out of the range a noise model can hold: at {1.0 / tau0:g} Hz"
+        f" and a filter step of {dt:g} s it must be {bounds}, so that the variances it adds"
+        f" to the discrete model and its Allan curve stay within {lo_s}-{hi_s} (finite in"
+        " float64, products of them included)",
+        param=param,
+    )
+
+
 def _estimate(axis: str, term: str, value: float) -> Estimate:
     # A datasheet gives no interval; [value, value] says "no uncertainty known", and
     # noise.yaml's identification block says the values are datasheet figures.
@@ -378,7 +450,7 @@ def _estimate(axis: str, term: str, value: float) -> Estimate:
 
 
 def datasheet_coefficients(
-    figures: Sequence[DatasheetFigures], *, sample_rate_hz: float
+    figures: Sequence[DatasheetFigures], *, sample_rate_hz: float, dt: float | None = None
 ) -> NoiseCoefficients:
     """Coefficients of a three-axis IMU described by datasheet figures (same values on every axis).
 
@@ -388,14 +460,34 @@ def datasheet_coefficients(
     §6.4; a Gauss-Markov bias given by ``gm_sigma`` and ``gm_tc`` is one GM term as
     stated.  Datasheet Allan plots are ADEV plots, so the estimator is
     ``overlapping``.
+
+    ``sample_rate_hz`` must be at least 1/MAX_STEP_S and ``dt`` (the filter step
+    the model will be built at, default the sample period) be at most MAX_STEP_S; each
+    figure must give variances within VARIANCE_RANGE at that rate and step, so that the
+    model's discrete numbers are finite (InputError naming ``<sensor>_<field>``).
     """
+    from ..model.noise_model import check_step_against_rate
+
     rate = float(sample_rate_hz)
     if not (math.isfinite(rate) and rate > 0):
         raise InputError(
             f"sample_rate_hz must be a positive number of Hz; got {sample_rate_hz!r}",
             param="sample_rate_hz",
         )
+    if rate < 1.0 / MAX_STEP_S:
+        raise InputError(
+            f"sample_rate_hz must be at least {1.0 / MAX_STEP_S:g} Hz (a sample period of at most"
+            f" {MAX_STEP_S:g} s, where the discrete model stays finite); got {sample_rate_hz!r}",
+            param="sample_rate_hz",
+        )
     tau0 = 1.0 / rate
+    step = tau0 if dt is None else check_step_against_rate(dt, rate)
+    if step > MAX_STEP_S:
+        raise InputError(
+            f"dt must be at most {MAX_STEP_S:g} s (a longer step overflows the discrete"
+            f" model's variances); got {dt!r}",
+            param="dt",
+        )
     axes: dict[str, AxisCoefficients] = {}
     given: dict[str, str] = {}
     notes: list[str] = []
@@ -424,6 +516,8 @@ def datasheet_coefficients(
                 " stated by its sigma (the stationary std) and its correlation time together",
                 param=missing,
             )
+        for name in _FIELD_TERM:
+            _check_range(fig, name, tau0, step)
         gms = ()
         n2 = (fig.noise_density or 0.0) ** 2
         if fig.resolution is not None:
