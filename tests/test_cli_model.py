@@ -451,3 +451,17 @@ def test_from_datasheet_bounds_are_usable(cli, tmp_path):
         assert code == 0, err
         d = load_model(out).discretize(load_model(out).dt, sensor="gyro")
         assert all(math.isfinite(x) for x in d.Qd.ravel())
+
+
+def test_from_datasheet_refuses_what_validate_refuses(cli, tmp_path):
+    # N = 5e6 rad/s/sqrt(Hz) from a 1e10 deg/s LSB is within float range, but N^2 dt >> 1 makes
+    # the Van Loan exponential couple the angle and bias states, which validate refuses
+    out = tmp_path / "n.yaml"
+    code, _, err = cli(
+        "from-datasheet", "--rate", "100", "-o", out, *_ARW, "--gyro-rrw", "15 deg/h/sqrt(h)",
+        "--gyro-resolution", "1e10 deg/s",
+    )  # fmt: skip
+    line = _one_error_line(err)
+    assert code == 2 and line.startswith("error: the figures --gyro-arw '0.2 deg/sqrt(h)'")
+    assert "--gyro-resolution '1e10 deg/s'" in line and "are coupled" in line
+    assert not out.exists()

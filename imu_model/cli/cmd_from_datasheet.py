@@ -247,6 +247,37 @@ def run(args: argparse.Namespace) -> int:
         "sample_rate_hz": args.rate,
     }
     model = build_model(coefficients, provenance=prov, **opts)
+    _check_readers_accept(model, figures)
     write_noise_model(model, out)
     print_summary(model, out, None)
     return 0
+
+
+def _check_readers_accept(model, figures) -> None:
+    """Refuse, before writing, a model that imu_model's own readers would refuse.
+
+    The checks are the readers' themselves, not copies: noise.yaml's reader
+    (:func:`imu_model.io.schema.check_noise_model`, then
+    :func:`imu_model.io.noise_yaml.model_from_document` on the document the writer makes)
+    and validate's simulation model (:func:`imu_model.validate.specs.specs_from_model`,
+    which needs independent rate-error states in the discrete matrices).  Figures within
+    the datasheet module's VARIANCE_RANGE can still fail the last one: a white noise with
+    ``N^2 dt`` above about 1 (SI) makes the Van Loan exponential leak round-off between
+    the states (real IMUs have N^2 dt near 1e-8 dt).
+    """
+    from ..exceptions import ImuModelError
+    from ..io.noise_yaml import model_from_document, model_to_document
+    from ..io.schema import check_noise_model
+    from ..validate.specs import specs_from_model
+
+    try:
+        doc = model_to_document(model)
+        check_noise_model(doc)
+        model_from_document(doc)
+        specs_from_model(model)
+    except ImuModelError as exc:
+        given = ", ".join(f"{o} {t!r}" for f in figures for o, t in f.given.items())
+        raise InputError(
+            f"the figures {given} give a noise model that imu_model itself cannot use (the"
+            f" noise.yaml reader or imu-model validate refuses it): {exc}"
+        ) from None
