@@ -391,34 +391,34 @@ _ARW = ["--gyro-arw", "0.2 deg/sqrt(h)"]
 @pytest.mark.parametrize(
     "args, flag, bounds",
     [
-        (["--gyro-arw", "1e300 deg/sqrt(h)"], "--gyro-arw", "and 1e+74 rad/s/sqrt(Hz)"),
+        (["--gyro-arw", "1e300 deg/sqrt(h)"], "--gyro-arw", "and 1e+24 rad/s/sqrt(Hz)"),
         (["--gyro-arw", "1e-300 deg/sqrt(h)"], "--gyro-arw", "between 1e-74 rad/s/sqrt(Hz)"),
         (
             ["--gyro-noise-density", "1e300 deg/s/sqrt(Hz)", "--density-convention", "two-sided"],
             "--gyro-noise-density",
-            "and 1e+74 rad/s/sqrt(Hz)",
+            "and 1e+24 rad/s/sqrt(Hz)",
         ),
         (
             [*_ARW, "--gyro-bias-instability", "1e300 deg/h", "--gyro-bias-tau", "100 s"],
             "--gyro-bias-instability",
-            "and 9.13e+74 rad/s",
+            "and 9.13e+24 rad/s",
         ),
         (
             [*_ARW, "--gyro-gm-sigma", "1e300 deg/h", "--gyro-gm-tc", "300 s"],
             "--gyro-gm-sigma",
-            "and 9.13e+74 rad/s",
+            "and 9.13e+24 rad/s",
         ),
-        ([*_ARW, "--gyro-rrw", "1e300 deg/h/sqrt(h)"], "--gyro-rrw", "and 5.48e+71"),
-        ([*_ARW, "--gyro-resolution", "1e300 deg/s"], "--gyro-resolution", "at most 3.46e+75"),
-        ([*_ARW, "--gyro-rate-ramp", "1e300 deg/h^2"], "--gyro-rate-ramp", "at most 1.41e+68"),
-        (["--accel-vrw", "1e300 ug/sqrt(Hz)"], "--accel-vrw", "and 1e+74 m/s^2/sqrt(Hz)"),
+        ([*_ARW, "--gyro-rrw", "1e300 deg/h/sqrt(h)"], "--gyro-rrw", "and 5.48e+21"),
+        ([*_ARW, "--gyro-resolution", "1e300 deg/s"], "--gyro-resolution", "at most 3.46e+25"),
+        ([*_ARW, "--gyro-rate-ramp", "1e300 deg/h^2"], "--gyro-rate-ramp", "at most 1.41e+18"),
+        (["--accel-vrw", "1e300 ug/sqrt(Hz)"], "--accel-vrw", "and 1e+24 m/s^2/sqrt(Hz)"),
         (["--accel-vrw", "60 ug/sqrt(Hz)", "--accel-rrw", "1e300 ug/sqrt(s)"], "--accel-rrw", ""),
     ],
 )
 def test_from_datasheet_figure_out_of_float_range(cli, tmp_path, args, flag, bounds):
     # Each figure's variances at 100 Hz (Rd = N^2/dt, K^2 dt^3/3, sigma^2, R^2 tau^2/2 ...)
-    # must stay within 1e-150..1e150; beyond, the square overflowed (OverflowError, exit 3)
-    # or underflowed to 0 (a nan curve ratio).  1e150/100 Hz = N^2 -> N <= 1e74.
+    # must stay within 1e-150..1e50; beyond, the square overflowed (OverflowError, exit 3)
+    # or underflowed to 0 (a nan curve ratio).  1e50/100 Hz = N^2 -> N <= 1e24.
     out = tmp_path / "n.yaml"
     code, _, err = cli("from-datasheet", "--rate", "100", "-o", out, *args)
     line = _one_error_line(err)

@@ -774,18 +774,18 @@ def test_datasheet_coefficients_one_sided_and_resolution():
 
 
 def test_datasheet_coefficients_representable_range():
-    # Each figure's variances must stay within 1e-150..1e150 (SI): N^2/tau0 at 100 Hz gives
-    # N <= sqrt(1e150/100) = 1e74; at dt = 1e4 s, Q_angle = K^2 dt^3/3 gives
-    # K <= sqrt(3e150/1e12) = 1.73e69.  The error names <sensor>_<field>.
-    fig = DatasheetFigures(sensor="gyro", noise_density=1e74)
+    # Each figure's variances must stay within 1e-150..1e50 (SI): N^2/tau0 at 100 Hz gives
+    # N <= sqrt(1e50/100) = 1e24; at dt = 1e4 s, Q_angle = K^2 dt^3/3 gives
+    # K <= sqrt(3e50/1e12) = 1.73e19.  The error names <sensor>_<field>.
+    fig = DatasheetFigures(sensor="gyro", noise_density=1e24)
     assert datasheet_coefficients([fig], sample_rate_hz=100.0).axes["gyro_x"].noise_density
-    with pytest.raises(InputError, match=r"and 1e\+74 rad/s/sqrt\(Hz\)") as exc:
+    with pytest.raises(InputError, match=r"and 1e\+24 rad/s/sqrt\(Hz\)") as exc:
         datasheet_coefficients(
-            [DatasheetFigures(sensor="gyro", noise_density=1.01e74)], sample_rate_hz=100.0
+            [DatasheetFigures(sensor="gyro", noise_density=1.01e24)], sample_rate_hz=100.0
         )
     assert exc.value.param == "gyro_noise_density"
-    rw = DatasheetFigures(sensor="accel", noise_density=1e-3, bias_random_walk=2e69)
-    with pytest.raises(InputError, match=r"and 1.73e\+69") as exc:
+    rw = DatasheetFigures(sensor="accel", noise_density=1e-3, bias_random_walk=2e19)
+    with pytest.raises(InputError, match=r"and 1.73e\+19") as exc:
         datasheet_coefficients([rw], sample_rate_hz=100.0, dt=1e4)
     assert exc.value.param == "accel_bias_random_walk"
     with pytest.raises(InputError, match="at least 1e-07 Hz") as exc:

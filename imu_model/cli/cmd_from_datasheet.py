@@ -265,16 +265,19 @@ def _check_readers_accept(model, figures) -> None:
     ``N^2 dt`` above about 1 (SI) makes the Van Loan exponential leak round-off between
     the states (real IMUs have N^2 dt near 1e-8 dt).
     """
+    import numpy as np
+
     from ..exceptions import ImuModelError
     from ..io.noise_yaml import model_from_document, model_to_document
     from ..io.schema import check_noise_model
     from ..validate.specs import specs_from_model
 
     try:
-        doc = model_to_document(model)
-        check_noise_model(doc)
-        model_from_document(doc)
-        specs_from_model(model)
+        with np.errstate(all="ignore"):  # the reason is told in the error, not as a warning
+            doc = model_to_document(model)
+            check_noise_model(doc)
+            model_from_document(doc)
+            specs_from_model(model)
     except ImuModelError as exc:
         given = ", ".join(f"{o} {t!r}" for f in figures for o, t in f.given.items())
         raise InputError(

@@ -379,11 +379,11 @@ def density_to_two_sided(nd: float, convention: str) -> float:
 #: of 1e7 Hz.
 MAX_STEP_S = 1e7
 #: Range of the variances a figure may contribute (SI, squared): its discrete variances at the
-#: sample period and the filter step, and its Allan variance out to MAX_STEP_S.  float64 holds
-#: 1e-308 to 1e308; the square root of that span leaves the room that products of variances
-#: and steps (the Van Loan exponential, the Allan sums of a simulation) take without over- or
-#: underflowing.  Real IMUs give 1e-25 to 1e-2.
-VARIANCE_RANGE = (1e-150, 1e150)
+#: sample period and the filter step, and its Allan variance out to MAX_STEP_S.  Below, the
+#: squares underflow to 0 (a nan curve ratio); above, scipy's matrix exponential (Van Loan),
+#: which forms powers of the unscaled matrix, overflows: a Gauss-Markov variance of 1e60-1e70
+#: does at 100 Hz, hence the margin.  Real IMUs give 1e-25 to 1e-2.
+VARIANCE_RANGE = (1e-150, 1e50)
 
 #: Figure field -> noise term whose SI unit it has.
 _FIELD_TERM = {
