@@ -37,6 +37,7 @@ __all__ = [
     "MAX_ALIASES",
     "MAX_DEPTH",
     "MAX_RATE_HZ",
+    "MIN_RATE_HZ",
     "read_regular",
     "parse_document",
     "parse_yaml",
@@ -66,6 +67,9 @@ MAX_NODES = 1_000_000
 #: Highest sample rate accepted anywhere: beyond any IMU, and far from where
 #: 1/rate^2 underflows or rate^2 overflows float64.
 MAX_RATE_HZ = 1e7
+#: Lowest: one sample in 1000 s is no IMU log any more, and far from where 1/rate^2 (an Allan
+#: variance's tau^2) overflows float64 (a rate of 1e-300 Hz gave a duration of 2e303 s).
+MIN_RATE_HZ = 1e-3
 #: Most samples a document may claim (10^12: 115 days at 100 kHz).
 MAX_SAMPLES = 10**12
 
@@ -182,6 +186,13 @@ def _safe_loader():
                 self._sizes[id(node)] = size
             return node
 
+    # YAML 1.1 (PyYAML) reads an exponent without a decimal point (1e-3, 2E+5) as a string;
+    # YAML 1.2 and every person writing one mean a number
+    BudgetLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."),
+    )
     return BudgetLoader
 
 
@@ -354,7 +365,7 @@ def check_finite_tree(doc: Any, where: str) -> None:
 
 
 def _rate(v: Any, where: str) -> float:
-    return float(_number(v, where, lo=0.0, lo_open=True, hi=MAX_RATE_HZ))
+    return float(_number(v, where, lo=MIN_RATE_HZ, hi=MAX_RATE_HZ))
 
 
 # analysis.json (docs/formats.md §3)

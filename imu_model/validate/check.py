@@ -87,11 +87,12 @@ from ..log.imu_log import ImuLog
 from ..model.deviation import CURVE_LIMIT_RATIO
 from ..progress import ProgressCallback
 from ..sim.discrete import TERM_GROUPS, DiscreteAxisModel
-from ..stats import TAIL95, normal_isf
+from ..stats import TAIL95, normal_isf, sidak_level
 from .causes import likely_cause
 from .report import AxisValidation, ValidationReport
 from .specs import AxisSpec, specs_from_model
 from .statistic import (
+    NULL_DRAWS,
     beyond_dead_zone,
     null_draws,
     null_statistics,
@@ -106,6 +107,7 @@ __all__ = [
     "DEFAULT_TAUS",
     "RATE_TOLERANCE",
     "ModelSimulation",
+    "check_runs",
     "validate_log",
     "validate_model",
     "with_unusable_axes",
@@ -371,19 +373,24 @@ def _add_null_draws(simulation: ModelSimulation, axes, zones) -> None:
             simulation.null_draws[key] = fut.result()
 
 
-def _check_options(runs, alpha, tolerance, estimator) -> tuple[int, float, float]:
+def check_runs(runs, param: str = "runs") -> int:
+    """``runs``, the simulated logs of a validation, as an int >= :data:`MIN_RUNS`;
+    InputError naming ``param`` otherwise."""
     try:
         r = int(runs)
     except (TypeError, ValueError):
+        r = None
+    if r is None or r != runs or r < MIN_RUNS:
         raise InputError(
-            f"runs must be an integer >= {MIN_RUNS}; got {runs!r}", param="runs"
-        ) from None
-    if r != runs or r < MIN_RUNS:
-        raise InputError(
-            f"runs must be an integer >= {MIN_RUNS} (the null distribution needs them);"
+            f"{param} must be an integer >= {MIN_RUNS} (the null distribution needs them);"
             f" got {runs!r}",
-            param="runs",
+            param=param,
         )
+    return r
+
+
+def _check_options(runs, alpha, tolerance, estimator) -> tuple[int, float, float]:
+    r = check_runs(runs)
     a = float(alpha)
     if not (0.0 < a < 0.5):
         raise InputError(
@@ -482,6 +489,17 @@ def validate_log(
             f"the log's axes ({', '.join(log.axes)}) and the model's ({', '.join(specs)}) have"
             " none in common"
         )
+    alpha_axis = sidak_level(alpha, 1.0 / len(axes))
+    p_min = 1.0 / (NULL_DRAWS + 1)  # the smallest p-value the null draws can show
+    if alpha_axis < p_min:
+        # below it no log could fail, whatever it holds
+        raise InputError(
+            f"alpha = {alpha:.3g} leaves {alpha_axis:.3g} per axis ({len(axes)} axes), below the"
+            f" smallest p-value of the {NULL_DRAWS:,} null draws (1/{NULL_DRAWS + 1:,}): no log"
+            f" could fail the check; with {len(axes)} axes it must be at least"
+            f" {sidak_level(p_min, len(axes)):.2g}",
+            param="alpha",
+        )
     work, rate_notes = _match_rate(log, dt)
     notes += rate_notes
     tau0 = work.tau0
@@ -531,7 +549,6 @@ def validate_log(
     else:
         simulation.check(**key, grids=grids)
         sims, runs, seed = list(simulation.avar), simulation.runs, simulation.seed
-    alpha_axis = 1.0 - (1.0 - alpha) ** (1.0 / len(axes))
     z_env = float(normal_isf(alpha_axis / 2.0))
     results: dict[str, AxisValidation] = {}
     prepared = []
