@@ -429,7 +429,7 @@ def test_from_datasheet_figure_out_of_float_range(cli, tmp_path, args, flag, bou
 @pytest.mark.parametrize(
     "args, msg",
     [
-        (["--rate", "1e-300"], "--rate must be at least 1e-07 Hz"),
+        (["--rate", "1e-300"], "--rate must be at least 0.001 Hz"),
         (["--rate", "1e300"], "--rate must be at most 1e+07 Hz"),
         (["--rate", "100", "--dt", "1e300"], "--dt must be at most 1e+07 s"),
     ],
@@ -445,7 +445,7 @@ def test_from_datasheet_rate_and_step_bounds(cli, tmp_path, args, msg):
 def test_from_datasheet_bounds_are_usable(cli, tmp_path):
     # the extremes accepted give models the reader loads with finite matrices
     rrw = ["--gyro-rrw", "15 deg/h/sqrt(h)"]
-    for rate, extra in (("1e7", rrw), ("1e-7", ["--dt", "1e7"])):
+    for rate, extra in (("1e7", rrw), ("1e-3", ["--dt", "1e7"])):
         out = tmp_path / f"n{rate}.yaml"
         code, _, err = cli("from-datasheet", "--rate", rate, "-o", out, *_ARW, *extra)
         assert code == 0, err
