@@ -99,6 +99,18 @@ _FIGURES = (
 _FIELDS = {"bias-tau": "bias_tau", "gm-sigma": "gm_sigma", "gm-tc": "gm_tc"}
 
 
+def _field_options(figures) -> dict[str, str]:
+    """{library parameter ``<sensor>_<field>``: the option the figure was given with}."""
+    names: dict[str, str] = {}
+    for fig in figures:
+        for suffix, quantity, *_ in _FIGURES:
+            names[f"{fig.sensor}_{_FIELDS.get(suffix, quantity)}"] = f"--{fig.sensor}-{suffix}"
+        walk = f"--{fig.sensor}-{'arw' if fig.sensor == 'gyro' else 'vrw'}"
+        if walk in fig.given:  # N given as the random walk, not as a noise density
+            names[f"{fig.sensor}_noise_density"] = walk
+    return names
+
+
 def _figure_help(text: str, example: str, sensor: str) -> str:
     what = "rate" if sensor == "gyro" else "acceleration"
     return f"{text.format(what=what, sensor=sensor)} {example}"
@@ -206,13 +218,14 @@ def _figures(args: argparse.Namespace, sensor: str):
 
 def run(args: argparse.Namespace) -> int:
     from ..identify.datasheet import datasheet_coefficients
+    from ..io.log_format import check_rate
     from ..io.noise_yaml import write_noise_model
     from ..model.build import build_model
     from .cmd_generate import print_summary
 
     out = output_path(args.output, what="noise model")
-    if not (args.rate and args.rate > 0):
-        raise InputError(f"--rate must be a positive number of Hz; got {args.rate!r}")
+    # the rate cap every reader applies (export and validate refuse a noise.yaml above it)
+    check_rate(args.rate, "sample_rate_hz")
     opts = model_options_from_args(args)
     figures = [f for f in (_figures(args, "gyro"), _figures(args, "accel")) if f is not None]
     if not figures:
@@ -220,7 +233,13 @@ def run(args: argparse.Namespace) -> int:
             "no datasheet figures given; give at least --gyro-arw or --accel-vrw, each with its"
             " unit"
         )
-    coefficients = datasheet_coefficients(figures, sample_rate_hz=args.rate)
+    try:
+        coefficients = datasheet_coefficients(figures, sample_rate_hz=args.rate, dt=args.dt)
+    except InputError as exc:
+        names = _field_options(figures)
+        if exc.param not in names:
+            raise
+        raise InputError(exc.worded_for(names)) from None
     prov = base_provenance(args, ())
     prov["input"] = {
         "kind": "datasheet",
@@ -228,6 +247,40 @@ def run(args: argparse.Namespace) -> int:
         "sample_rate_hz": args.rate,
     }
     model = build_model(coefficients, provenance=prov, **opts)
+    _check_readers_accept(model, figures)
     write_noise_model(model, out)
     print_summary(model, out, None)
     return 0
+
+
+def _check_readers_accept(model, figures) -> None:
+    """Refuse, before writing, a model that imu_model's own readers would refuse.
+
+    The checks are the readers' themselves, not copies: noise.yaml's reader
+    (:func:`imu_model.io.schema.check_noise_model`, then
+    :func:`imu_model.io.noise_yaml.model_from_document` on the document the writer makes)
+    and validate's simulation model (:func:`imu_model.validate.specs.specs_from_model`,
+    which needs independent rate-error states in the discrete matrices).  Figures within
+    the datasheet module's VARIANCE_RANGE can still fail the last one: a white noise with
+    ``N^2 dt`` above about 1 (SI) makes the Van Loan exponential leak round-off between
+    the states (real IMUs have N^2 dt near 1e-8 dt).
+    """
+    import numpy as np
+
+    from ..exceptions import ImuModelError
+    from ..io.noise_yaml import model_from_document, model_to_document
+    from ..io.schema import check_noise_model
+    from ..validate.specs import specs_from_model
+
+    try:
+        with np.errstate(all="ignore"):  # the reason is told in the error, not as a warning
+            doc = model_to_document(model)
+            check_noise_model(doc)
+            model_from_document(doc)
+            specs_from_model(model)
+    except ImuModelError as exc:
+        given = ", ".join(f"{o} {t!r}" for f in figures for o, t in f.given.items())
+        raise InputError(
+            f"the figures {given} give a noise model that imu_model itself cannot use (the"
+            f" noise.yaml reader or imu-model validate refuses it): {exc}"
+        ) from None
