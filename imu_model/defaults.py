@@ -12,6 +12,8 @@ import math
 __all__ = [
     "ONE_SIGMA_CI",
     "DEFAULT_TAUS",
+    "MAX_RATE_HZ",
+    "MIN_RATE_HZ",
     "VALIDATE_RUNS",
     "VALIDATE_ALPHA",
     "VALIDATE_TOLERANCE",
@@ -37,6 +39,12 @@ DEFAULT_TAUS = "10-per-decade"
 VALIDATE_RUNS = 100
 #: False-alarm rate of a validation per log (split over the axes).
 VALIDATE_ALPHA = 0.01
+#: Highest sample rate accepted anywhere: beyond any IMU, and far from where
+#: 1/rate^2 underflows or rate^2 overflows float64.
+MAX_RATE_HZ = 1e7
+#: Lowest: one sample in 1000 s is no IMU log any more, and far from where 1/rate^2 (an Allan
+#: variance's tau^2) overflows float64 (a rate of 1e-300 Hz gave a duration of 2e303 s).
+MIN_RATE_HZ = 1e-3
 #: Relative change of the Allan variance a validation tolerates before it counts.
 VALIDATE_TOLERANCE = 0.05
 #: The comparison tau grid of a validation.

@@ -792,9 +792,11 @@ def test_datasheet_coefficients_representable_range():
     with pytest.raises(InputError, match=r"and 1.73e\+19") as exc:
         datasheet_coefficients([rw], sample_rate_hz=100.0, dt=1e4)
     assert exc.value.param == "accel_bias_random_walk"
-    with pytest.raises(InputError, match="at least 1e-07 Hz") as exc:
-        datasheet_coefficients([fig], sample_rate_hz=1e-8)
-    assert exc.value.param == "sample_rate_hz"
+    # the readers' rate limits (a model written is one read back)
+    for rate in (1e-4, 2e7):
+        with pytest.raises(InputError, match="between 0.001 and 1e\\+07 Hz") as exc:
+            datasheet_coefficients([fig], sample_rate_hz=rate)
+        assert exc.value.param == "sample_rate_hz"
     with pytest.raises(InputError, match="at most 1e\\+07 s") as exc:
         datasheet_coefficients([fig], sample_rate_hz=1.0, dt=2e7)
     assert exc.value.param == "dt"

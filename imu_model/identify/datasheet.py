@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 
+from ..defaults import MAX_RATE_HZ, MIN_RATE_HZ
 from ..exceptions import InputError
 from ..names import ACCEL_AXES, GYRO_AXES, term_unit
 from ..units import DEG, G0, customary
@@ -375,8 +376,7 @@ def density_to_two_sided(nd: float, convention: str) -> float:
 
 #: Longest sample period or filter step of a datasheet model (10^7 s, 116 days): the longest
 #: averaging time the model's curve minimum is sought over without a measured tau range
-#: (model.flicker.MINIMUM_SEARCH_LONGEST_S), so rates go down to 1e-7 Hz, mirroring the cap
-#: of 1e7 Hz.
+#: (model.flicker.MINIMUM_SEARCH_LONGEST_S), mirroring the rate cap of 1e7 Hz.
 MAX_STEP_S = 1e7
 #: Range of the variances a figure may contribute (SI, squared): its discrete variances at the
 #: sample period and the filter step, and its Allan variance out to MAX_STEP_S.  Below, the
@@ -461,7 +461,8 @@ def datasheet_coefficients(
     stated.  Datasheet Allan plots are ADEV plots, so the estimator is
     ``overlapping``.
 
-    ``sample_rate_hz`` must be at least 1/MAX_STEP_S and ``dt`` (the filter step
+    ``sample_rate_hz`` must lie within the readers' limits (``defaults.MIN_RATE_HZ`` to
+    ``defaults.MAX_RATE_HZ``) and ``dt`` (the filter step
     the model will be built at, default the sample period) be at most MAX_STEP_S; each
     figure must give variances within VARIANCE_RANGE at that rate and step, so that the
     model's discrete numbers are finite (InputError naming ``<sensor>_<field>``).
@@ -474,10 +475,11 @@ def datasheet_coefficients(
             f"sample_rate_hz must be a positive number of Hz; got {sample_rate_hz!r}",
             param="sample_rate_hz",
         )
-    if rate < 1.0 / MAX_STEP_S:
+    if not MIN_RATE_HZ <= rate <= MAX_RATE_HZ:
+        # the readers' limits (a model the program writes is one it reads back)
         raise InputError(
-            f"sample_rate_hz must be at least {1.0 / MAX_STEP_S:g} Hz (a sample period of at most"
-            f" {MAX_STEP_S:g} s, where the discrete model stays finite); got {sample_rate_hz!r}",
+            f"sample_rate_hz must be between {MIN_RATE_HZ:g} and {MAX_RATE_HZ:g} Hz;"
+            f" got {sample_rate_hz!r}",
             param="sample_rate_hz",
         )
     tau0 = 1.0 / rate

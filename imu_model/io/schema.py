@@ -28,6 +28,7 @@ import stat
 from collections.abc import Mapping
 from typing import Any
 
+from ..defaults import MAX_RATE_HZ, MIN_RATE_HZ
 from ..exceptions import ConfigError, LogFormatError
 
 __all__ = [
@@ -64,12 +65,6 @@ MAX_DEPTH = 50
 #: Most YAML values in one document with its aliases expanded (noise.yaml holds a few
 #: thousand).
 MAX_NODES = 1_000_000
-#: Highest sample rate accepted anywhere: beyond any IMU, and far from where
-#: 1/rate^2 underflows or rate^2 overflows float64.
-MAX_RATE_HZ = 1e7
-#: Lowest: one sample in 1000 s is no IMU log any more, and far from where 1/rate^2 (an Allan
-#: variance's tau^2) overflows float64 (a rate of 1e-300 Hz gave a duration of 2e303 s).
-MIN_RATE_HZ = 1e-3
 #: Most samples a document may claim (10^12: 115 days at 100 kHz).
 MAX_SAMPLES = 10**12
 
