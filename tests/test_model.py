@@ -360,6 +360,9 @@ def test_inflation_is_explicit_and_recorded():
     ):
         with pytest.raises(InputError, match=msg):
             Inflation.parse(spec, reason="r")
+    with pytest.raises(InputError, match="gives noise_density twice") as exc:
+        Inflation.parse("noise_density=2,noise_density=3", reason="r")
+    assert exc.value.param == "spec"
     with pytest.raises(InputError, match="not a number") as exc:
         Inflation.parse("noise_density=x", reason="r")
     assert exc.value.param == "spec"

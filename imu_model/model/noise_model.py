@@ -588,8 +588,11 @@ class Inflation:
             key, sep, value = item.partition("=")
             if not sep:
                 key, value = "all", item
+            key = key.strip()
+            if key in factors:
+                raise InputError(f"spec {spec!r} gives {key} twice", param="spec")
             try:
-                factors[key.strip()] = float(value)
+                factors[key] = float(value)
             except ValueError:
                 raise InputError(
                     f"spec {spec!r}: {value.strip()!r} is not a number", param="spec"
