@@ -663,6 +663,27 @@ def test_emulate_cli_streams_on_its_pty_and_capture_reads_a_device_file(tmp_path
     assert n_corrupt == 0 and n_ok > 400
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="emulate needs a pseudo-terminal")
+def test_emulate_refuses_what_it_cannot_do_before_it_opens_a_pty(tmp_path, cli):
+    # each was an internal error (a rate of 1e300, a pause of inf, a record in a missing
+    # folder or on a directory) or a hang (1e7 Hz fell behind for good; a FIFO as the record)
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "adir").mkdir()
+    link = str(tmp_path / "lnk")
+    for args, fragment in (
+        (["--rate", "1e300"], "--rate must be positive, at most 100000 Hz"),
+        (["--rate", "1e7"], "at most 100000 Hz"),
+        (["--vanish-after", "0.5", "--vanish-for", "inf", "--link", link], "at most 86400 s"),
+        (["--record", str(tmp_path / "missing" / "x.csv")], "does not exist"),
+        (["--record", str(tmp_path / "adir")], "is a directory"),
+        (["--record", str(tmp_path / "fifo")], "is not a regular file"),
+        (["--link", str(tmp_path / "missing" / "lnk")], "does not exist"),
+    ):
+        code, _, err = cli("emulate", *args, "--duration", "1")
+        assert code == 2 and fragment in err and err.count("error:") == 1, (args, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "fifo"]
+
+
 def test_emulate_model_file_axes_block(tmp_path):
     from imu_model.capture.emulator import terms_from_model
     from imu_model.identify.coefficients import AxisCoefficients, Estimate, NoiseCoefficients

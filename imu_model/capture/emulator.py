@@ -198,6 +198,14 @@ def _set_nonblocking(fd: int) -> None:
     fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) | os.O_NONBLOCK)
 
 
+#: Longest simulated cable pull or time before it (a day; the clock arithmetic of a longer one,
+#: up to inf, overflows the platform's time_t).
+MAX_VANISH_S = 86_400.0
+#: Fastest rate the emulator streams: a text line per sample cannot be written faster, and at
+#: 1e7 Hz it fell behind for good (it ignored --duration).
+MAX_EMULATE_RATE_HZ = 1e5
+
+
 class Emulator:
     """A simulated IMU streaming on a pseudo-terminal.
 
@@ -256,14 +264,16 @@ class Emulator:
                     "vanish_after_s needs a link: the port comes back on a new pty behind the link",
                     param="vanish_after_s",
                 )
-            if not vanish_after_s > 0:
+            if not 0 < vanish_after_s <= MAX_VANISH_S:
                 raise InputError(
-                    f"vanish_after_s must be positive; got {vanish_after_s!r}",
+                    f"vanish_after_s must be positive, at most {MAX_VANISH_S:g} s; got"
+                    f" {vanish_after_s!r}",
                     param="vanish_after_s",
                 )
-            if not vanish_for_s >= 0:
+            if not 0 <= vanish_for_s <= MAX_VANISH_S:
                 raise InputError(
-                    f"vanish_for_s must be non-negative; got {vanish_for_s!r}",
+                    f"vanish_for_s must be non-negative, at most {MAX_VANISH_S:g} s; got"
+                    f" {vanish_for_s!r}",
                     param="vanish_for_s",
                 )
         if isinstance(protocol, FrameFormat) and checksum:
@@ -271,8 +281,15 @@ class Emulator:
                 "checksum is for the text protocol; frames carry the checksum their file describes",
                 param="checksum",
             )
+        rate = float(sample_rate_hz)
+        if not (math.isfinite(rate) and 0 < rate <= MAX_EMULATE_RATE_HZ):
+            raise InputError(
+                f"sample_rate_hz must be positive, at most {MAX_EMULATE_RATE_HZ:g} Hz; got"
+                f" {sample_rate_hz!r}",
+                param="sample_rate_hz",
+            )
         self.protocol = protocol
-        self.rate = float(sample_rate_hz)
+        self.rate = rate
         self.noise = StreamingNoise(terms, self.rate, rng=as_generator(seed, param="seed"))
         self.rng = np.random.default_rng(None if seed is None else seed + 1)
         self.checksum = checksum

@@ -8,7 +8,7 @@ import signal
 import sys
 
 from ..exceptions import InputError
-from ._common import check_outputs, parse_duration
+from ._common import check_outputs, output_path, parse_duration
 from .cmd_capture import add_protocol_options, protocol_from_args
 
 __all__ = ["register", "run"]
@@ -99,6 +99,13 @@ def run(args: argparse.Namespace) -> int:
             "--frames": resolve_frame_file(args.frames) if args.frames else None,
         },
     )
+    if args.record is not None:
+        output_path(args.record, what="--record")
+        if os.path.exists(args.record) and not os.path.isfile(args.record):
+            # a FIFO would block the emulator until someone reads it
+            raise InputError(f"--record {args.record!r} exists and is not a regular file")
+    if args.link is not None:
+        output_path(args.link, what="--link")
     if args.link and os.path.lexists(args.link) and not os.path.islink(args.link):
         raise InputError(
             f"--link {args.link!r} exists and is not a symbolic link; the link would replace it:"
