@@ -19,6 +19,7 @@ __all__ = [
     "ConfigError",
     "FitError",
     "CaptureError",
+    "OutputError",
     "ImuModelWarning",
     "LowConfidenceWarning",
     "DataQualityWarning",
@@ -89,6 +90,11 @@ class FitError(ImuModelError, RuntimeError):
 
 class CaptureError(ImuModelError, OSError):
     """A serial port or protocol failure during capture."""
+
+
+class OutputError(ImuModelError, OSError):
+    """An output file the system does not let the program write (a full disk, no permission,
+    a folder such as /proc); nothing of it is left behind."""
 
 
 class ImuModelWarning(UserWarning):

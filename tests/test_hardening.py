@@ -172,6 +172,29 @@ def test_atomic_open_leaves_the_old_file_on_failure(tmp_path):
     assert stat.S_IMODE(fresh.stat().st_mode) == 0o666 & ~umask
 
 
+def test_a_write_the_system_refuses_is_an_output_error(tmp_path, monkeypatch):
+    import errno
+
+    from imu_model.exceptions import OutputError
+    from imu_model.io.atomic import write_text
+
+    # no temporary file can be made there (export -o /proc/self/x was an internal error)
+    with pytest.raises(OutputError, match="cannot write '/proc/self/x'"):
+        write_text("/proc/self/x", "y")
+    # a full disk while writing: one clean error, the old file kept, no temporary left
+    target = tmp_path / "noise.yaml"
+    target.write_text("old\n")
+
+    def full(_fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OutputError, match="No space left on device"):
+        write_text(target, "new\n")
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["noise.yaml"]
+
+
 @pytest.mark.parametrize("name", ["log.csv", "log.csv.gz", "log.npz"])
 def test_an_interrupted_log_write_leaves_nothing(tmp_path, monkeypatch, name):
     import imu_model.io.logs as logs

@@ -26,6 +26,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from ..exceptions import ImuModelError, OutputError
+
 __all__ = ["atomic_open", "write_text", "write_bytes"]
 
 
@@ -67,7 +69,10 @@ def atomic_open(
     target = Path(path)
     if target.is_symlink():
         target = target.resolve()
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
     try:
         raw = os.fdopen(fd, "wb")
         f: IO[Any] = (
@@ -81,9 +86,12 @@ def atomic_open(
             os.fsync(raw.fileno())
         os.chmod(tmp, _final_mode(target))
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, ImuModelError):
+            # the system refused the write (a full disk, a quota): the old file stays
+            raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
         raise
 
 
