@@ -460,7 +460,7 @@ def test_bad_input_exits_2_before_anything_is_recorded(tmp_path, cli, monkeypatc
 
     check(["--port", "/dev/ttyDOESNOTEXIST", "-o", out], "cannot open port '/dev/ttyDOESNOTEXIST'")
     check(["--port", "/dev/null", "-o", out], "not a serial port")
-    check(["--port", "/dev/ttyS0", "--baud", "0", "-o", out], "--baud must be a positive")
+    check(["--port", "/dev/ttyS0", "--baud", "0", "-o", out], "--baud must be a whole number")
     bad = tmp_path / "bad.yaml"
     bad.write_text("schema: imu_model.frame/1\nframes:\n  - sync: [0x55]\n    length: 12\n"
                    "    fields: [{name: gyro_x, type: i16}]\n    checksum: sum8\n")  # fmt: skip
@@ -682,6 +682,26 @@ def test_emulate_refuses_what_it_cannot_do_before_it_opens_a_pty(tmp_path, cli):
         code, _, err = cli("emulate", *args, "--duration", "1")
         assert code == 2 and fragment in err and err.count("error:") == 1, (args, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "fifo"]
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="a FIFO")
+def test_capture_refuses_outputs_and_settings_it_cannot_use_before_it_opens_the_port(tmp_path, cli):
+    # internal errors (-o '' or '.', a baud rate beyond a C long, /dev/null behind --overwrite)
+    # and hangs (a FIFO as the log, parts of 1e-300 h)
+    os.mkfifo(tmp_path / "fifo")
+    os.symlink(os.devnull, tmp_path / "null")
+    log = str(tmp_path / "c.csv")
+    for args, fragment in (
+        (["-o", ""], "the file name is empty"),
+        (["-o", str(tmp_path)], "is a directory"),
+        (["-o", str(tmp_path / "fifo"), "--overwrite"], "is not a regular file"),
+        (["-o", str(tmp_path / "null"), "--overwrite"], "is not a regular file"),
+        (["-o", log, "--baud", "99999999999999999999"], "from 1 to 100,000,000"),
+        (["-o", log, "--split", "1e-300"], "--split must be at least 1 s"),
+    ):
+        code, _, err = cli("capture", "--port", "loop://", "--duration", "1", "-q", *args)
+        assert code == 2 and fragment in err and err.count("error:") == 1, (args, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo", "null"]
 
 
 def test_emulate_model_file_axes_block(tmp_path):

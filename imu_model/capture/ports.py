@@ -36,6 +36,11 @@ _STOPBITS = {1: serial.STOPBITS_ONE, 2: serial.STOPBITS_TWO}
 URL_SCHEMES = ("loop", "socket", "rfc2217")
 
 
+#: Fastest serial line a port is opened at (USB-serial bridges reach 12 Mbit/s; a larger
+#: number overflows the C long the system's termios takes).
+MAX_BAUDRATE = 100_000_000
+
+
 @dataclass(frozen=True, kw_only=True)
 class PortSettings:
     """Where and how to open the port (8 data bits)."""
@@ -61,9 +66,10 @@ class PortSettings:
                 param="port",
             )
         b = self.baudrate
-        if isinstance(b, bool) or not isinstance(b, int) or b <= 0:
+        if isinstance(b, bool) or not isinstance(b, int) or not 0 < b <= MAX_BAUDRATE:
             raise InputError(
-                f"baudrate must be a positive whole number of bit/s, e.g. 115200; got {b!r}",
+                f"baudrate must be a whole number of bit/s from 1 to {MAX_BAUDRATE:,}, e.g."
+                f" 115200; got {b!r}",
                 param="baudrate",
             )
         if self.parity not in _PARITY:

@@ -86,6 +86,10 @@ _RATE_WINDOW_S = 5.0
 _SILENCE_DIAGNOSIS_S = 3.0
 
 
+#: Shortest part of a split capture (a part per 1e-300 s never ended).
+MIN_SPLIT_S = 1.0
+
+
 @dataclass(frozen=True, kw_only=True)
 class CaptureOptions:
     """How long and how to record.
@@ -131,6 +135,12 @@ class CaptureOptions:
         positive("duration_s", self.duration_s)
         positive("warmup_s", self.warmup_s, allow_none=False, allow_zero=True)
         positive("split_s", self.split_s)
+        if self.split_s is not None and self.split_s < MIN_SPLIT_S:
+            # each part is a file with its sidecar: a part shorter than a second is no log
+            raise InputError(
+                f"split_s must be at least {MIN_SPLIT_S:g} s; got {self.split_s!r}",
+                param="split_s",
+            )
         positive("reconnect_s", self.reconnect_s, allow_none=False, allow_zero=True)
         positive("nominal_rate_hz", self.nominal_rate_hz)
         positive("flush_interval_s", self.flush_interval_s, allow_none=False)

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigError, InputError
-from ._common import add_progress_option, add_unit_options, check_outputs, parse_duration
+from ._common import (
+    add_progress_option,
+    add_unit_options,
+    check_outputs,
+    output_path,
+    parse_duration,
+)
 
 __all__ = ["register", "run", "add_protocol_options", "protocol_from_args", "parse_duration"]
 
@@ -361,6 +368,10 @@ def run(args: argparse.Namespace) -> int:
     from ..capture.writer import sidecar_path
 
     frames = pick("frames")
+    output_path(args.output, what="-o")
+    if os.path.exists(args.output) and not os.path.isfile(args.output):
+        # a FIFO or a device would block or swallow the log
+        raise InputError(f"-o {args.output!r} exists and is not a regular file")
     check_outputs(
         {"-o": args.output, "the sidecar": sidecar_path(Path(args.output))},
         {
