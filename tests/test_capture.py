@@ -669,10 +669,14 @@ def test_emulate_refuses_what_it_cannot_do_before_it_opens_a_pty(tmp_path, cli):
     # folder or on a directory) or a hang (1e7 Hz fell behind for good; a FIFO as the record)
     os.mkfifo(tmp_path / "fifo")
     (tmp_path / "adir").mkdir()
+    (tmp_path / "adir" / "old.csv").write_text("kept\n")
     link = str(tmp_path / "lnk")
     for args, fragment in (
-        (["--rate", "1e300"], "--rate must be positive, at most 100000 Hz"),
-        (["--rate", "1e7"], "at most 100000 Hz"),
+        (["--rate", "1e300"], "--rate must be between 0.001 and 100000 Hz"),
+        (["--rate", "1e7"], "and 100000 Hz"),
+        (["--rate", "0"], "between 0.001 and"),  # (0 fell back to the preset's rate)
+        # the record is written as it streams: an existing file would be lost
+        (["--record", str(tmp_path / "adir" / "old.csv")], "exists; give a new file name"),
         (["--vanish-after", "0.5", "--vanish-for", "inf", "--link", link], "at most 86400 s"),
         (["--record", str(tmp_path / "missing" / "x.csv")], "does not exist"),
         (["--record", str(tmp_path / "adir")], "is a directory"),
@@ -682,6 +686,7 @@ def test_emulate_refuses_what_it_cannot_do_before_it_opens_a_pty(tmp_path, cli):
         code, _, err = cli("emulate", *args, "--duration", "1")
         assert code == 2 and fragment in err and err.count("error:") == 1, (args, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "fifo"]
+    assert (tmp_path / "adir" / "old.csv").read_text() == "kept\n"
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="a FIFO")
@@ -698,6 +703,7 @@ def test_capture_refuses_outputs_and_settings_it_cannot_use_before_it_opens_the_
         (["-o", str(tmp_path / "null"), "--overwrite"], "is not a regular file"),
         (["-o", log, "--baud", "99999999999999999999"], "from 1 to 100,000,000"),
         (["-o", log, "--split", "1e-300"], "--split must be at least 1 s"),
+        (["-o", log, "--rate", "1e-300"], "--rate must be between 0.001 and 1e+07 Hz"),
     ):
         code, _, err = cli("capture", "--port", "loop://", "--duration", "1", "-q", *args)
         assert code == 2 and fragment in err and err.count("error:") == 1, (args, err)

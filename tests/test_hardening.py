@@ -172,6 +172,24 @@ def test_atomic_open_leaves_the_old_file_on_failure(tmp_path):
     assert stat.S_IMODE(fresh.stat().st_mode) == 0o666 & ~umask
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="a FIFO")
+def test_an_output_that_is_no_regular_file_is_never_replaced(tmp_path, cli):
+    # the atomic rename put a regular file in the place of /dev/null (as root: export -o
+    # /dev/null replaced the system's node); a FIFO stands in for any such node here
+    from imu_model.exceptions import OutputError
+    from imu_model.io.atomic import write_text
+
+    fifo = tmp_path / "out.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(OutputError, match="exists and is not a regular file"):
+        write_text(fifo, "x")
+    log = tmp_path / "log.csv"
+    log.write_text("# sample_rate_hz: 50\ngyro_x\n" + "0.1\n-0.1\n" * 100)
+    code, _, err = cli("analyze", log, "-o", fifo, "-q")
+    assert code == 2 and "exists and is not a regular file" in err
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
 def test_a_write_the_system_refuses_is_an_output_error(tmp_path, monkeypatch):
     import errno
 

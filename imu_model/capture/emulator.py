@@ -46,6 +46,7 @@ import numpy as np
 import scipy.signal
 
 from .._random import as_generator
+from ..defaults import MIN_RATE_HZ
 from ..exceptions import ConfigError, InputError
 from ..identify.coefficients import AxisCoefficients
 from ..names import AXES
@@ -282,10 +283,10 @@ class Emulator:
                 param="checksum",
             )
         rate = float(sample_rate_hz)
-        if not (math.isfinite(rate) and 0 < rate <= MAX_EMULATE_RATE_HZ):
+        if not (math.isfinite(rate) and MIN_RATE_HZ <= rate <= MAX_EMULATE_RATE_HZ):
             raise InputError(
-                f"sample_rate_hz must be positive, at most {MAX_EMULATE_RATE_HZ:g} Hz; got"
-                f" {sample_rate_hz!r}",
+                f"sample_rate_hz must be between {MIN_RATE_HZ:g} and {MAX_EMULATE_RATE_HZ:g} Hz;"
+                f" got {sample_rate_hz!r}",
                 param="sample_rate_hz",
             )
         self.protocol = protocol

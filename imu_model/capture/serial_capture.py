@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..defaults import MAX_RATE_HZ, MIN_RATE_HZ
 from ..exceptions import InputError
 from ..io.documents import write_json
 from ..names import AXES
@@ -143,6 +144,14 @@ class CaptureOptions:
             )
         positive("reconnect_s", self.reconnect_s, allow_none=False, allow_zero=True)
         positive("nominal_rate_hz", self.nominal_rate_hz)
+        if self.nominal_rate_hz is not None and not (
+            MIN_RATE_HZ <= self.nominal_rate_hz <= MAX_RATE_HZ
+        ):
+            raise InputError(
+                f"nominal_rate_hz must be between {MIN_RATE_HZ:g} and {MAX_RATE_HZ:g} Hz; got"
+                f" {self.nominal_rate_hz!r}",
+                param="nominal_rate_hz",
+            )
         positive("flush_interval_s", self.flush_interval_s, allow_none=False)
         if self.flush_interval_s > 1.0:
             raise InputError(

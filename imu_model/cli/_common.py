@@ -297,13 +297,17 @@ def progress_from_args(args: argparse.Namespace):
 
 
 def output_path(path: str, *, what: str) -> Path:
-    """Check before any work that ``path`` can be written (its folder exists)."""
+    """Check before any work that ``path`` can be written: a file name, in a folder that
+    exists, not already something other than a regular file."""
     if not str(path).strip():
         raise InputError(f"{what}: the file name is empty")
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
+    if p.is_dir() or str(path).endswith(("/", os.sep)):
         raise InputError(f"{what} {path!r} is a directory; give a file name")
+    if p.exists() and not p.is_file():
+        # the atomic rename would replace a device (/dev/null), a FIFO or a socket by a file
+        raise InputError(f"{what} {path!r} exists and is not a regular file; give a file name")
     if not parent.is_dir():
         raise InputError(f"cannot write {what} {path!r}: folder {str(parent)!r} does not exist")
     return p

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -369,9 +368,6 @@ def run(args: argparse.Namespace) -> int:
 
     frames = pick("frames")
     output_path(args.output, what="-o")
-    if os.path.exists(args.output) and not os.path.isfile(args.output):
-        # a FIFO or a device would block or swallow the log
-        raise InputError(f"-o {args.output!r} exists and is not a regular file")
     check_outputs(
         {"-o": args.output, "the sidecar": sidecar_path(Path(args.output))},
         {

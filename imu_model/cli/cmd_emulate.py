@@ -101,9 +101,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.record is not None:
         output_path(args.record, what="--record")
-        if os.path.exists(args.record) and not os.path.isfile(args.record):
-            # a FIFO would block the emulator until someone reads it
-            raise InputError(f"--record {args.record!r} exists and is not a regular file")
+        if os.path.lexists(args.record):
+            # the record is written as it streams, not replaced at the end: an existing file
+            # would be lost at the first line
+            raise InputError(f"--record {args.record!r} exists; give a new file name")
     if args.link is not None:
         output_path(args.link, what="--link")
     if args.link and os.path.lexists(args.link) and not os.path.islink(args.link):
@@ -114,13 +115,11 @@ def run(args: argparse.Namespace) -> int:
     protocol = protocol_from_args(args)
     if args.model:
         terms, model_rate = terms_from_model(args.model)
-        rate = args.rate or model_rate or 100.0
+        rate = args.rate if args.rate is not None else (model_rate or 100.0)
     else:
         preset = get_preset(args.preset or "consumer-mems")
         terms = preset.axes
-        rate = args.rate or preset.sample_rate_hz
-    if not (rate > 0):
-        raise InputError(f"--rate must be a positive number of Hz; got {rate!r}")
+        rate = args.rate if args.rate is not None else preset.sample_rate_hz
     emu = Emulator(
         protocol=protocol,
         terms=terms,

@@ -69,6 +69,9 @@ def atomic_open(
     target = Path(path)
     if target.is_symlink():
         target = target.resolve()
+    if target.exists() and not target.is_file():
+        # the rename would put a file in the place of a device (/dev/null), a FIFO or a socket
+        raise OutputError(f"cannot write {str(path)!r}: it exists and is not a regular file")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
     except OSError as exc:
