@@ -105,7 +105,9 @@ def run(args: argparse.Namespace) -> int:
             # the record is written as it streams, not replaced at the end: an existing file
             # would be lost at the first line
             raise InputError(f"--record {args.record!r} exists; give a new file name")
-    if args.link is not None:
+    if args.link is not None and not os.path.islink(args.link):
+        # (an existing link is re-pointed at the new pty, as before; the output check would
+        # follow it to the old pty and refuse a device)
         output_path(args.link, what="--link")
     if args.link and os.path.lexists(args.link) and not os.path.islink(args.link):
         raise InputError(
